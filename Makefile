@@ -1,0 +1,48 @@
+# brakehil — set-up, tests and the main HIL job. `make hil` and `make test` do all set-up.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+BRAKEHIL := $(VENV)/bin/brakehil
+OUT ?= out/hil
+# Debian packages the project needs (installed only when missing).
+DEB_PACKAGES := gcc make
+
+.PHONY: setup deb venv firmware test test-slow hil lint clean
+
+setup: deb venv firmware
+
+deb:
+	@missing=""; for p in $(DEB_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+
+venv: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $@
+
+firmware:
+	@if [ -f firmware_c/Makefile ]; then $(MAKE) -s -C firmware_c; fi
+
+test: setup
+	$(PY) -m pytest -q
+
+test-slow: setup
+	$(PY) -m pytest -q -m slow
+
+hil: setup
+	$(BRAKEHIL) series --controller passive --bus none --out $(OUT)
+
+lint: venv
+	$(VENV)/bin/ruff check .
+
+clean:
+	rm -rf out .pytest_cache
+	@if [ -f firmware_c/Makefile ]; then $(MAKE) -s -C firmware_c clean; fi
