@@ -4,7 +4,7 @@ Every block of brakehil (plant, ECU, harness) describes its settings as frozen
 dataclasses. This module turns a YAML file into such a dataclass and rejects,
 with a message naming the file, the key and the reason:
 
-- an unknown key, a missing key, a value of the wrong type (``dacite``, strict);
+- an unknown key, a missing key (fields without a default), a value of the wrong type;
 - a value outside the range the field declares in its metadata:
   ``field(metadata={"gt": 0.0, "le": 1.0, "unit": "-"})`` with the keys
   ``gt``, ``ge``, ``lt``, ``le`` (numbers) and ``unit`` (documentation only).
@@ -19,11 +19,11 @@ import dataclasses
 import hashlib
 import json
 import math
+import types
 import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
-import dacite
 import yaml
 
 T = TypeVar("T")
@@ -38,11 +38,92 @@ class ConfigError(ValueError):
         super().__init__(f"{where}: {reason}")
 
 
-def _to_float(value: Any) -> float:
-    # bool is an int subclass; ``true`` is never a valid number.
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise TypeError(f"expected a number, got {type(value).__name__} {value!r}")
-    return float(value)
+def _describe(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_describe(args[0])}"
+        return f"a list of {len(args)} items"
+    if origin is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in typing.get_args(tp))
+    if dataclasses.is_dataclass(tp):
+        return "a mapping"
+    return {float: "a number", int: "an integer", bool: "true or false", str: "a string",
+            type(None): "null"}.get(tp, getattr(tp, "__name__", str(tp)))
+
+
+def _convert(tp: Any, value: Any, key: str, path: Path) -> Any:
+    """Convert parsed YAML ``value`` to the annotated type ``tp`` or raise ConfigError at ``key``."""
+
+    def wrong() -> ConfigError:
+        return ConfigError(path, key, f"wrong type: expected {_describe(tp)}, got {value!r}")
+
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise wrong()
+        return _build(tp, value, path, key + ".")
+    if origin in (typing.Union, types.UnionType):
+        for arg in typing.get_args(tp):
+            try:
+                return _convert(arg, value, key, path)
+            except ConfigError:
+                continue
+        raise wrong()
+    if origin is typing.Literal:
+        if value not in typing.get_args(tp):
+            raise wrong()
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise wrong()
+        if len(args) == 2 and args[1] is Ellipsis:
+            args = (args[0],) * len(value)
+        elif len(value) != len(args):
+            raise ConfigError(path, key, f"expected {len(args)} items, got {len(value)}")
+        items = enumerate(zip(args, value, strict=True))
+        return tuple(_convert(a, v, f"{key}[{i}]", path) for i, (a, v) in items)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise wrong()
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise wrong()
+        return value
+    if tp is type(None):
+        if value is not None:
+            raise wrong()
+        return None
+    if tp in (bool, str):
+        if not isinstance(value, tp):
+            raise wrong()
+        return value
+    raise ConfigError(path, key, f"unsupported field type {tp!r}")  # a bug in the settings class
+
+
+def _build(cls: type[T], data: dict[str, Any], path: Path, prefix: str = "") -> T:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(str(k) for k in data if k not in fields)
+    if unknown:
+        raise ConfigError(path, ", ".join(prefix + k for k in unknown), "unknown key")
+    kwargs = {}
+    for name, f in fields.items():
+        key = prefix + name
+        if name not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ConfigError(path, key, "missing key")
+            continue
+        kwargs[name] = _convert(hints[name], data[name], key, path)
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:  # __post_init__ cross-field checks
+        raise ConfigError(path, prefix.rstrip(".") or cls.__name__, str(exc)) from None
 
 
 def _check_ranges(obj: Any, path: Path, prefix: str = "") -> None:
@@ -75,24 +156,7 @@ def from_mapping(cls: type[T], data: Any, path: str | Path = "<mapping>") -> T:
     path = Path(path)
     if not isinstance(data, dict):
         raise ConfigError(path, "", f"top level must be a mapping, got {type(data).__name__}")
-    hooks = {float: _to_float}
-    config = dacite.Config(strict=True, type_hooks=hooks, cast=[tuple])
-    try:
-        obj = dacite.from_dict(cls, data, config=config)
-    except dacite.UnexpectedDataError as exc:
-        keys = ", ".join(sorted(exc.keys))
-        raise ConfigError(path, keys, "unknown key") from None
-    except dacite.MissingValueError as exc:
-        raise ConfigError(path, exc.field_path or "", "missing key") from None
-    except dacite.WrongTypeError as exc:
-        want = getattr(exc.field_type, "__name__", str(exc.field_type))
-        raise ConfigError(
-            path, exc.field_path or "", f"wrong type: expected {want}, got {exc.value!r}"
-        ) from None
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(path, "", f"invalid value: {exc}") from None
-    except dacite.DaciteError as exc:
-        raise ConfigError(path, "", str(exc)) from None
+    obj = _build(cls, data, path)
     _check_ranges(obj, path)
     return obj
 
@@ -122,8 +186,3 @@ def config_hash(*objs: Any) -> str:
     """Stable SHA-256 (hex, 16 chars) of one or more settings dataclasses."""
     blob = json.dumps([to_mapping(o) for o in objs], sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-def type_hints(cls: type) -> dict[str, Any]:
-    """Resolved type hints of a settings dataclass (for documentation tools)."""
-    return typing.get_type_hints(cls)
