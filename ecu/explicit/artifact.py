@@ -1,0 +1,746 @@
+"""The explicit-law artifact (format ``brakehil-explicit-law``, version 1) and its reference evaluator.
+
+The artifact is what the off-line synthesis (:mod:`ecu.explicit.synth`) hands to the C code
+generator and to the ECU: an orthogonal k-d partition of the explored half of the parameter box,
+and per partition the critical regions of the local mp-QP with their affine laws. It is one JSON
+file, ``ecu/explicit/law.json``, committed so that no synthesis is needed to run the HIL.
+
+Format (binding; ``/work``-independent copy of the team's format note)::
+
+    {
+      "format": "brakehil-explicit-law", "version": 1,
+      "config_hash": hash of (controller config, synthesis config) the law was made from,
+      "law_hash":    sha256 hex[:16] of the canonical JSON of the object WITHOUT "law_hash",
+      "params":  ["e_psidot_radps", "alpha_r_rad", "v_mps", "delta_rad"],   x_p, SI
+      "outputs": ["fx_fl_n", "fx_fr_n", "fx_rl_n", "fx_rr_n"],               first move U(t_k), N
+      "box_lo", "box_hi": the FULL parameter box (both halves), 4 floats each,
+      "symmetry": {"axis": a, "negate": [...], "swap": [4 ints]},
+      "u_lo", "u_hi": physical force limits, 4 floats each (u_hi = 0: brakes only),
+      "tree": {"axis", "split", "left", "right", "leaf"}: one entry per node, root = node 0,
+              children have larger indices than their parent; a leaf has axis = left = right = -1,
+              split = 0.0 and leaf = its partition index; an inner node has leaf = -1,
+      "partitions": [{"lo", "hi", "regions": [{"A", "b", "F", "g"}, ...]}, ...],
+      "tolerances": {"eps", "rho", "gamma", ...}, "stats": {"partitions", "regions", "depth_max", ...},
+      "controller": constants of the C controller step (:data:`CONTROLLER_KEYS`, floats)
+    }
+
+Canonical JSON: ``json.dumps(obj, sort_keys=True, indent=None, separators=(",", ":"))``; floats are
+written by Python's ``repr`` and so round-trip exactly; the same law always gives the same bytes.
+
+Evaluation (this module is the reference; the C evaluator must give the same partition, region
+and outputs for the same input):
+
+1. any non-finite input -> ``FLAG_NONFINITE``, no output;
+2. clamp x to [box_lo, box_hi]; if anything moved -> ``FLAG_CLAMPED``;
+3. point symmetry (seed Section 4.2): if ``x[axis] < 0`` negate the components listed in
+   ``negate`` (``FLAG_MIRRORED``, informational) — the law was explored for ``x[axis] >= 0`` only;
+4. descend the k-d tree from node 0: left when ``x[axis] <= split``, else right;
+5. sequential search of the partition's regions in stored order; the first region whose every
+   row satisfies ``A_i . x <= b_i + 1e-9`` wins (dot products summed left to right over the four
+   parameters, in double); none -> ``FLAG_NO_REGION``, no output;
+6. ``u = F x + g`` (again summed left to right, ``g`` added last); if mirrored, ``u = u[swap]``
+   (FL<->FR, RL<->RR);
+7. saturate u to [u_lo, u_hi]; if anything moved -> ``FLAG_SATURATED``.
+
+"No output" means the caller holds its previous control (seed Section 4.2, third layer).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT = "brakehil-explicit-law"
+VERSION = 1
+NP = 4  # number of parameters x_p
+NU = 4  # number of outputs (first-move longitudinal forces)
+REGION_TOL = 1e-9  # a point is in a region when A x <= b + REGION_TOL
+
+PARAMS = ("e_psidot_radps", "alpha_r_rad", "v_mps", "delta_rad")
+OUTPUTS = ("fx_fl_n", "fx_fr_n", "fx_rl_n", "fx_rr_n")
+CONTROLLER_KEYS = (
+    "m_kg",
+    "lf_m",
+    "lr_m",
+    "track_m",
+    "steering_ratio",
+    "kus",
+    "g_mps2",
+    "ay_max_mps2",
+    "cm",
+    "ck",
+    "e_max_radps",
+    "alpha_max_rad",
+    "v_min_mps",
+    "wheel_radius_m",
+    "brake_gain_front_nm_per_bar",
+    "brake_gain_rear_nm_per_bar",
+    "p_max_bar",
+    "ts_s",
+)
+
+FLAG_CLAMPED = 1  # input outside the box, clamped to it
+FLAG_NO_REGION = 2  # no critical region contains the point: hold the previous control
+FLAG_NONFINITE = 4  # NaN or Inf input: hold the previous control
+FLAG_SATURATED = 8  # affine law left [u_lo, u_hi]; output saturated
+FLAG_MIRRORED = 16  # informational: evaluated on the mirrored half (x[axis] < 0)
+FLAGS_NO_OUTPUT = FLAG_NO_REGION | FLAG_NONFINITE
+
+
+class LawError(ValueError):
+    """A law artifact is malformed or stale; the message names file, key and reason."""
+
+    def __init__(self, path: str | Path, key: str, reason: str) -> None:
+        self.path, self.key, self.reason = str(path), key, reason
+        where = f"{self.path}: {key}" if key else self.path
+        super().__init__(f"{where}: {reason}")
+
+
+@dataclass(frozen=True)
+class Symmetry:
+    """Point symmetry of the OCP (seed Section 4.2): only ``x[axis] >= 0`` is explored."""
+
+    axis: int
+    negate: tuple[int, ...]
+    swap: tuple[int, int, int, int]
+
+
+@dataclass(frozen=True)
+class Region:
+    """A critical region ``{x : A x <= b}`` (inside its partition box) with the law ``u = F x + g``."""
+
+    A: np.ndarray  # (m, 4)
+    b: np.ndarray  # (m,)
+    F: np.ndarray  # (4, 4)
+    g: np.ndarray  # (4,)
+
+    def contains(self, x: tuple[float, ...] | list[float]) -> bool:
+        for row, bi in zip(self.A.tolist(), self.b.tolist(), strict=True):
+            if _dot(row, x) > bi + REGION_TOL:
+                return False
+        return True
+
+
+@dataclass(frozen=True)
+class Partition:
+    """One orthogonal box of the k-d partition and the critical regions that tile it."""
+
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+    regions: tuple[Region, ...]
+
+
+@dataclass(frozen=True)
+class Tree:
+    """The k-d tree in flat arrays (root = node 0), exactly as stored."""
+
+    axis: tuple[int, ...]
+    split: tuple[float, ...]
+    left: tuple[int, ...]
+    right: tuple[int, ...]
+    leaf: tuple[int, ...]
+
+    def depth_max(self) -> int:
+        depth = [0] * len(self.axis)
+        for i in range(len(self.axis)):  # children have larger indices, so one pass suffices
+            if self.axis[i] >= 0:
+                depth[self.left[i]] = depth[self.right[i]] = depth[i] + 1
+        return max(depth)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Result of one evaluation; unpacks as ``(u, partition, region, flags)``."""
+
+    u: np.ndarray | None  # None when the caller must hold its previous control
+    partition: int  # -1 when not determined (non-finite input)
+    region: int  # -1 when no region was found
+    flags: int
+
+    def __iter__(self):  # tuple-like unpacking
+        return iter((self.u, self.partition, self.region, self.flags))
+
+
+@dataclass(frozen=True)
+class Law:
+    """A loaded, validated explicit law; evaluate it with :meth:`evaluate`."""
+
+    config_hash: str
+    box_lo: tuple[float, ...]
+    box_hi: tuple[float, ...]
+    symmetry: Symmetry
+    u_lo: tuple[float, ...]
+    u_hi: tuple[float, ...]
+    tree: Tree
+    partitions: tuple[Partition, ...]
+    tolerances: dict[str, float] = field(default_factory=dict)
+    stats: dict[str, Any] = field(default_factory=dict)
+    controller: dict[str, float] = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def explored_lo(self) -> tuple[float, ...]:
+        """Lower corner of the explored half-box (``x[axis] >= 0``)."""
+        lo = list(self.box_lo)
+        lo[self.symmetry.axis] = 0.0
+        return tuple(lo)
+
+    @property
+    def explored_hi(self) -> tuple[float, ...]:
+        return tuple(self.box_hi)
+
+    @property
+    def n_regions(self) -> int:
+        return sum(len(p.regions) for p in self.partitions)
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, x: Any) -> Evaluation:
+        """Evaluate the law at the parameter ``x`` (full box, SI); see the module docstring."""
+        xs = [float(v) for v in np.asarray(x, dtype=float).reshape(-1)]
+        if len(xs) != NP:
+            raise ValueError(f"x must have {NP} components, got {len(xs)}")
+        if not all(math.isfinite(v) for v in xs):
+            return Evaluation(None, -1, -1, FLAG_NONFINITE)
+        flags = 0
+        for i in range(NP):
+            c = min(max(xs[i], self.box_lo[i]), self.box_hi[i])
+            if c != xs[i]:
+                flags |= FLAG_CLAMPED
+                xs[i] = c
+        mirrored = xs[self.symmetry.axis] < 0.0
+        if mirrored:
+            flags |= FLAG_MIRRORED
+            for i in self.symmetry.negate:
+                xs[i] = -xs[i]
+        partition = self.locate(xs)
+        region = -1
+        for k, reg in enumerate(self.partitions[partition].regions):
+            if reg.contains(xs):
+                region = k
+                break
+        if region < 0:
+            return Evaluation(None, partition, -1, flags | FLAG_NO_REGION)
+        reg = self.partitions[partition].regions[region]
+        u = [_dot(row, xs) + gi for row, gi in zip(reg.F.tolist(), reg.g.tolist(), strict=True)]
+        if mirrored:
+            u = [u[j] for j in self.symmetry.swap]
+        for j in range(NU):
+            c = min(max(u[j], self.u_lo[j]), self.u_hi[j])
+            if c != u[j]:
+                flags |= FLAG_SATURATED
+                u[j] = c
+        return Evaluation(np.array(u), partition, region, flags)
+
+    def locate(self, x: list[float]) -> int:
+        """Partition index of an explored-half point by descending the k-d tree."""
+        t, node = self.tree, 0
+        while t.axis[node] >= 0:
+            node = t.left[node] if x[t.axis[node]] <= t.split[node] else t.right[node]
+        return t.leaf[node]
+
+    # ------------------------------------------------------------------ (de)serialisation
+    def to_mapping(self) -> dict[str, Any]:
+        """Plain JSON-compatible mapping without ``law_hash``."""
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "config_hash": self.config_hash,
+            "params": list(PARAMS),
+            "outputs": list(OUTPUTS),
+            "box_lo": [float(v) for v in self.box_lo],
+            "box_hi": [float(v) for v in self.box_hi],
+            "symmetry": {
+                "axis": int(self.symmetry.axis),
+                "negate": [int(i) for i in self.symmetry.negate],
+                "swap": [int(i) for i in self.symmetry.swap],
+            },
+            "u_lo": [float(v) for v in self.u_lo],
+            "u_hi": [float(v) for v in self.u_hi],
+            "tree": {
+                "axis": [int(v) for v in self.tree.axis],
+                "split": [float(v) for v in self.tree.split],
+                "left": [int(v) for v in self.tree.left],
+                "right": [int(v) for v in self.tree.right],
+                "leaf": [int(v) for v in self.tree.leaf],
+            },
+            "partitions": [
+                {
+                    "lo": [float(v) for v in p.lo],
+                    "hi": [float(v) for v in p.hi],
+                    "regions": [
+                        {
+                            "A": [[float(a) for a in row] for row in r.A.tolist()],
+                            "b": [float(v) for v in r.b.tolist()],
+                            "F": [[float(a) for a in row] for row in r.F.tolist()],
+                            "g": [float(v) for v in r.g.tolist()],
+                        }
+                        for r in p.regions
+                    ],
+                }
+                for p in self.partitions
+            ],
+            "tolerances": {k: float(v) for k, v in self.tolerances.items()},
+            "stats": _plain(self.stats),
+            "controller": {k: float(v) for k, v in self.controller.items()},
+        }
+
+    @property
+    def law_hash(self) -> str:
+        return _hash(self.to_mapping())
+
+    def dumps(self) -> str:
+        """Canonical JSON text, ``law_hash`` included."""
+        obj = self.to_mapping()
+        obj["law_hash"] = _hash(obj)
+        return canonical_json(obj)
+
+    def save(self, path: str | Path) -> None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(self.dumps() + "\n", encoding="utf-8")
+        tmp.replace(path)
+
+    def check_config(self, expected_hash: str, path: str | Path = "<law>") -> None:
+        """Raise :class:`LawError` when the law was made from another configuration."""
+        if self.config_hash != expected_hash:
+            raise LawError(
+                path,
+                "config_hash",
+                f"law made from configuration {self.config_hash}, current configuration is "
+                f"{expected_hash}: the law is stale, run brakehil synth",
+            )
+
+
+# ---------------------------------------------------------------------- loading
+
+
+def load(path: str | Path) -> Law:
+    """Load and validate a law artifact; every problem raises :class:`LawError` naming file and key."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise LawError(path, "", f"cannot read: {exc.strerror}; run brakehil synth") from None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise LawError(
+            path, "", f"malformed JSON: line {exc.lineno}, column {exc.colno}: {exc.msg}"
+        ) from None
+    return from_mapping(obj, path)
+
+
+def from_mapping(obj: Any, path: str | Path = "<mapping>") -> Law:
+    """Validate a parsed artifact and build the :class:`Law`."""
+    v = _Validator(path)
+    if not isinstance(obj, dict):
+        raise LawError(path, "", "top level must be a JSON object")
+    known = {
+        "format",
+        "version",
+        "config_hash",
+        "law_hash",
+        "params",
+        "outputs",
+        "box_lo",
+        "box_hi",
+        "symmetry",
+        "u_lo",
+        "u_hi",
+        "tree",
+        "partitions",
+        "tolerances",
+        "stats",
+        "controller",
+    }
+    unknown = sorted(set(obj) - known)
+    if unknown:
+        raise LawError(path, ", ".join(unknown), "unknown key")
+    for key in sorted(known):
+        if key not in obj:
+            raise LawError(path, key, "missing key")
+    if obj["format"] != FORMAT:
+        raise LawError(path, "format", f"expected {FORMAT!r}, got {obj['format']!r}")
+    if obj["version"] != VERSION or isinstance(obj["version"], bool):
+        raise LawError(path, "version", f"unsupported version {obj['version']!r} (this code reads {VERSION})")
+    if list(obj["params"]) != list(PARAMS):
+        raise LawError(path, "params", f"expected {list(PARAMS)}, got {obj['params']!r}")
+    if list(obj["outputs"]) != list(OUTPUTS):
+        raise LawError(path, "outputs", f"expected {list(OUTPUTS)}, got {obj['outputs']!r}")
+    config_hash = v.string(obj["config_hash"], "config_hash")
+    law_hash = v.string(obj["law_hash"], "law_hash")
+    box_lo = v.floats(obj["box_lo"], "box_lo", NP)
+    box_hi = v.floats(obj["box_hi"], "box_hi", NP)
+    for i in range(NP):
+        if not box_lo[i] < box_hi[i]:
+            raise LawError(path, f"box_lo[{i}]", f"must be < box_hi[{i}] ({box_lo[i]!r} >= {box_hi[i]!r})")
+    sym = v.mapping(obj["symmetry"], "symmetry", {"axis", "negate", "swap"})
+    axis = v.integer(sym["axis"], "symmetry.axis", 0, NP - 1)
+    negate = tuple(
+        v.integer(n, f"symmetry.negate[{k}]", 0, NP - 1)
+        for k, n in enumerate(v.seq(sym["negate"], "symmetry.negate"))
+    )
+    if axis not in negate or len(set(negate)) != len(negate):
+        raise LawError(path, "symmetry.negate", f"must list distinct components including axis {axis}")
+    for i in negate:
+        if box_lo[i] != -box_hi[i]:
+            raise LawError(path, f"box_lo[{i}]", "a negated component needs a symmetric box (lo = -hi)")
+    swap = tuple(
+        v.integer(n, f"symmetry.swap[{k}]", 0, NU - 1)
+        for k, n in enumerate(v.seq(sym["swap"], "symmetry.swap", NU))
+    )
+    if sorted(swap) != list(range(NU)):
+        raise LawError(path, "symmetry.swap", f"must be a permutation of 0..{NU - 1}, got {list(swap)}")
+    u_lo = v.floats(obj["u_lo"], "u_lo", NU)
+    u_hi = v.floats(obj["u_hi"], "u_hi", NU)
+    for j in range(NU):
+        if not u_lo[j] <= u_hi[j]:
+            raise LawError(path, f"u_lo[{j}]", "must be <= u_hi")
+    partitions = _partitions(v, obj["partitions"])
+    tree = _tree(v, obj["tree"], len(partitions))
+    tolerances = v.float_map(obj["tolerances"], "tolerances", required=("eps", "rho", "gamma"))
+    controller = v.float_map(obj["controller"], "controller", required=CONTROLLER_KEYS, exact=True)
+    if not isinstance(obj["stats"], dict):
+        raise LawError(path, "stats", "must be an object")
+    law = Law(
+        config_hash=config_hash,
+        box_lo=box_lo,
+        box_hi=box_hi,
+        symmetry=Symmetry(axis, negate, swap),
+        u_lo=u_lo,
+        u_hi=u_hi,
+        tree=tree,
+        partitions=partitions,
+        tolerances=tolerances,
+        stats=dict(obj["stats"]),
+        controller=controller,
+    )
+    _check_boxes(law, path)
+    actual = law.law_hash
+    if actual != law_hash:
+        raise LawError(
+            path, "law_hash", f"stored {law_hash}, content hashes to {actual} (file edited by hand?)"
+        )
+    return law
+
+
+def _partitions(v: _Validator, data: Any) -> tuple[Partition, ...]:
+    parts = []
+    for p, item in enumerate(v.seq(data, "partitions")):
+        key = f"partitions[{p}]"
+        item = v.mapping(item, key, {"lo", "hi", "regions"})
+        lo = v.floats(item["lo"], f"{key}.lo", NP)
+        hi = v.floats(item["hi"], f"{key}.hi", NP)
+        regions = []
+        for r, reg in enumerate(v.seq(item["regions"], f"{key}.regions")):
+            rkey = f"{key}.regions[{r}]"
+            reg = v.mapping(reg, rkey, {"A", "b", "F", "g"})
+            b = v.floats(reg["b"], f"{rkey}.b")
+            rows = v.seq(reg["A"], f"{rkey}.A", len(b))
+            A = np.array([v.floats(row, f"{rkey}.A[{i}]", NP) for i, row in enumerate(rows)], dtype=float)
+            F = np.array(
+                [
+                    v.floats(row, f"{rkey}.F[{i}]", NP)
+                    for i, row in enumerate(v.seq(reg["F"], f"{rkey}.F", NU))
+                ]
+            )
+            g = v.floats(reg["g"], f"{rkey}.g", NU)
+            regions.append(
+                Region(A.reshape(len(b), NP), np.array(b, dtype=float), F, np.array(g, dtype=float))
+            )
+        if not regions:
+            raise LawError(v.path, f"{key}.regions", "a partition needs at least one region")
+        parts.append(Partition(lo, hi, tuple(regions)))
+    if not parts:
+        raise LawError(v.path, "partitions", "must not be empty")
+    return tuple(parts)
+
+
+def _tree(v: _Validator, data: Any, n_partitions: int) -> Tree:
+    t = v.mapping(data, "tree", {"axis", "split", "left", "right", "leaf"})
+    n = len(v.seq(t["axis"], "tree.axis"))
+    if n == 0:
+        raise LawError(v.path, "tree.axis", "the tree needs at least the root")
+    axis = tuple(v.integer(a, f"tree.axis[{i}]", -1, NP - 1) for i, a in enumerate(t["axis"]))
+    split = v.floats(t["split"], "tree.split", n)
+    left = tuple(
+        v.integer(a, f"tree.left[{i}]", -1, n - 1) for i, a in enumerate(v.seq(t["left"], "tree.left", n))
+    )
+    right = tuple(
+        v.integer(a, f"tree.right[{i}]", -1, n - 1) for i, a in enumerate(v.seq(t["right"], "tree.right", n))
+    )
+    leaf = tuple(
+        v.integer(a, f"tree.leaf[{i}]", -1, n_partitions - 1)
+        for i, a in enumerate(v.seq(t["leaf"], "tree.leaf", n))
+    )
+    parents = [0] * n
+    seen_leaf = [0] * n_partitions
+    for i in range(n):
+        if axis[i] < 0:
+            if left[i] != -1 or right[i] != -1 or leaf[i] < 0:
+                raise LawError(v.path, f"tree[{i}]", "a leaf needs left = right = -1 and a partition index")
+            seen_leaf[leaf[i]] += 1
+        else:
+            if leaf[i] != -1:
+                raise LawError(v.path, f"tree.leaf[{i}]", "an inner node needs leaf = -1")
+            for side, child in (("left", left[i]), ("right", right[i])):
+                if child <= i:
+                    raise LawError(
+                        v.path, f"tree.{side}[{i}]", f"child {child} must have a larger index than {i}"
+                    )
+                parents[child] += 1
+    for i in range(1, n):
+        if parents[i] != 1:
+            raise LawError(v.path, f"tree[{i}]", f"node has {parents[i]} parents (must be exactly 1)")
+    for p, count in enumerate(seen_leaf):
+        if count != 1:
+            raise LawError(v.path, f"partitions[{p}]", f"referenced by {count} leaves (must be exactly 1)")
+    return Tree(axis, split, left, right, leaf)
+
+
+def _check_boxes(law: Law, path: str | Path) -> None:
+    """Every partition's box must be the cell the tree assigns to its leaf (one pass, parents first)."""
+    t = law.tree
+    lo = [None] * len(t.axis)
+    hi = [None] * len(t.axis)
+    lo[0], hi[0] = list(law.explored_lo), list(law.explored_hi)
+    for i in range(len(t.axis)):
+        a = t.axis[i]
+        if a < 0:
+            part = law.partitions[t.leaf[i]]
+            if tuple(lo[i]) != part.lo or tuple(hi[i]) != part.hi:
+                raise LawError(
+                    path,
+                    f"partitions[{t.leaf[i]}]",
+                    f"box {part.lo}..{part.hi} is not the tree cell {tuple(lo[i])}..{tuple(hi[i])}",
+                )
+            continue
+        s = t.split[i]
+        if not lo[i][a] < s < hi[i][a]:
+            raise LawError(path, f"tree.split[{i}]", f"{s!r} outside the cell ({lo[i][a]!r}, {hi[i][a]!r})")
+        lo[t.left[i]], hi[t.left[i]] = list(lo[i]), [*hi[i][:a], s, *hi[i][a + 1 :]]
+        lo[t.right[i]], hi[t.right[i]] = [*lo[i][:a], s, *lo[i][a + 1 :]], list(hi[i])
+
+
+class _Validator:
+    """Type checks that name the offending key."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = path
+
+    def fail(self, key: str, reason: str) -> LawError:
+        return LawError(self.path, key, reason)
+
+    def string(self, value: Any, key: str) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.fail(key, f"expected a non-empty string, got {value!r}")
+        return value
+
+    def seq(self, value: Any, key: str, length: int | None = None) -> list:
+        if not isinstance(value, list):
+            raise self.fail(key, f"expected a list, got {type(value).__name__}")
+        if length is not None and len(value) != length:
+            raise self.fail(key, f"expected {length} entries, got {len(value)}")
+        return value
+
+    def number(self, value: Any, key: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise self.fail(key, f"expected a finite number, got {value!r}")
+        return float(value)
+
+    def floats(self, value: Any, key: str, length: int | None = None) -> tuple[float, ...]:
+        return tuple(self.number(x, f"{key}[{i}]") for i, x in enumerate(self.seq(value, key, length)))
+
+    def integer(self, value: Any, key: str, lo: int, hi: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key, f"expected an integer, got {value!r}")
+        if not lo <= value <= hi:
+            raise self.fail(key, f"must be in [{lo}, {hi}], got {value}")
+        return value
+
+    def mapping(self, value: Any, key: str, keys: set[str]) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(key, f"expected an object, got {type(value).__name__}")
+        unknown = sorted(set(value) - keys)
+        if unknown:
+            raise self.fail(f"{key}.{unknown[0]}", "unknown key")
+        missing = sorted(keys - set(value))
+        if missing:
+            raise self.fail(f"{key}.{missing[0]}", "missing key")
+        return value
+
+    def float_map(
+        self, value: Any, key: str, required: tuple[str, ...], exact: bool = False
+    ) -> dict[str, float]:
+        if not isinstance(value, dict):
+            raise self.fail(key, f"expected an object, got {type(value).__name__}")
+        for name in required:
+            if name not in value:
+                raise self.fail(f"{key}.{name}", "missing key")
+        if exact:
+            unknown = sorted(set(value) - set(required))
+            if unknown:
+                raise self.fail(f"{key}.{unknown[0]}", "unknown key")
+        return {k: self.number(x, f"{key}.{k}") for k, x in value.items()}
+
+
+# ---------------------------------------------------------------------- helpers
+
+
+def _dot(row: list[float], x: list[float] | tuple[float, ...]) -> float:
+    """Left-to-right sum of products: the summation order the C evaluator uses too."""
+    s = 0.0
+    for a, xi in zip(row, x, strict=True):
+        s += a * xi
+    return s
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _plain(x) for k, x in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(x) for x in value]
+    if isinstance(value, np.integer | bool):
+        return value if isinstance(value, bool) else int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
+def canonical_json(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, indent=None, separators=(",", ":"))
+
+
+def _hash(obj: dict[str, Any]) -> str:
+    body = {k: x for k, x in obj.items() if k != "law_hash"}
+    return hashlib.sha256(canonical_json(body).encode()).hexdigest()[:16]
+
+
+# ---------------------------------------------------------------------- synthetic laws (tests)
+
+
+def synthetic_law(with_gap: bool = False) -> Law:
+    """A small hand-made law with the real format, for testing evaluators before a synthesis exists.
+
+    Box: e in [-0.5, 0.5] rad/s, alpha_R in [-0.2, 0.2] rad, v in [15, 25] m/s, delta in
+    [-0.35, 0.35] rad; symmetry on e (axis 0). Tree (explored half e >= 0), depth 2::
+
+        node 0: e <= 0.1 ?  -> node 1 (leaf, partition 0: one region, u = 0)
+                            -> node 2: v <= 20 ? -> node 3 (leaf, partition 1: two regions)
+                                                 -> node 4 (leaf, partition 2: three regions)
+
+    ``with_gap=True`` removes the last region of partition 2, so part of it belongs to no region
+    (exercises ``FLAG_NO_REGION``).
+    """
+    box_lo = (-0.5, -0.2, 15.0, -0.35)
+    box_hi = (0.5, 0.2, 25.0, 0.35)
+    s2 = 1.0 / math.sqrt(2.0)
+    z4 = np.zeros((4, 4))
+
+    def law(rows: list[list[float]], k: float) -> tuple[np.ndarray, np.ndarray]:
+        # asymmetric in the wheels so the FL<->FR swap is visible
+        F = np.array(rows, dtype=float) * k
+        g = np.array([-100.0, -300.0, -50.0, -400.0]) * k
+        return F, g
+
+    F1, g1 = law(
+        [
+            [-2000.0, 500.0, -10.0, 100.0],
+            [-4000.0, 0.0, -20.0, 0.0],
+            [-1000.0, 200.0, 0.0, 50.0],
+            [-3000.0, -800.0, -5.0, 0.0],
+        ],
+        1.0,
+    )
+    p0 = Partition(
+        (0.0, -0.2, 15.0, -0.35),
+        (0.1, 0.2, 25.0, 0.35),
+        (Region(np.zeros((0, 4)), np.zeros(0), z4.copy(), np.zeros(4)),),
+    )
+    # partition 1: split by the plane e + alpha = 0.2 (unit-norm row)
+    p1 = Partition(
+        (0.1, -0.2, 15.0, -0.35),
+        (0.5, 0.2, 20.0, 0.35),
+        (
+            Region(
+                np.array([[s2, s2, 0.0, 0.0]]),
+                np.array([0.2 * s2]),
+                z4.copy(),
+                np.array([-10.0, -20.0, -5.0, -15.0]),
+            ),
+            Region(np.array([[-s2, -s2, 0.0, 0.0]]), np.array([-0.2 * s2]), F1, g1),
+        ),
+    )
+    # partition 2: delta <= 0 | delta > 0 and alpha <= 0.05 | delta > 0 and alpha > 0.05
+    F2, g2 = law(
+        [
+            [-3000.0, 100.0, -15.0, 300.0],
+            [-1000.0, 0.0, -25.0, 0.0],
+            [-500.0, 400.0, 0.0, 60.0],
+            [-2500.0, -600.0, -8.0, 0.0],
+        ],
+        1.5,
+    )
+    regions2 = [
+        Region(np.array([[0.0, 0.0, 0.0, 1.0]]), np.array([0.0]), F1.copy(), g1.copy()),
+        Region(np.array([[0.0, 0.0, 0.0, -1.0], [0.0, 1.0, 0.0, 0.0]]), np.array([0.0, 0.05]), F2, g2),
+        Region(
+            np.array([[0.0, 0.0, 0.0, -1.0], [0.0, -1.0, 0.0, 0.0]]),
+            np.array([0.0, -0.05]),
+            2.0 * F2,
+            g2 - 50.0,
+        ),
+    ]
+    if with_gap:
+        regions2.pop()
+    p2 = Partition((0.1, -0.2, 20.0, -0.35), (0.5, 0.2, 25.0, 0.35), tuple(regions2))
+    tree = Tree(
+        axis=(0, -1, 2, -1, -1),
+        split=(0.1, 0.0, 20.0, 0.0, 0.0),
+        left=(1, -1, 3, -1, -1),
+        right=(2, -1, 4, -1, -1),
+        leaf=(-1, 0, -1, 1, 2),
+    )
+    p_max = 180.0
+    controller = {
+        "m_kg": 1962.0,
+        "lf_m": 1.10,
+        "lr_m": 1.57,
+        "track_m": 1.62,
+        "steering_ratio": 16.0,
+        "kus": 0.0,
+        "g_mps2": 9.81,
+        "ay_max_mps2": 8.0,
+        "cm": 1.0,
+        "ck": 1.0,
+        "e_max_radps": math.radians(6.0),
+        "alpha_max_rad": math.radians(4.5),
+        "v_min_mps": 5.0,
+        "wheel_radius_m": 0.37,
+        "brake_gain_front_nm_per_bar": 14.6,
+        "brake_gain_rear_nm_per_bar": 8.0,
+        "p_max_bar": p_max,
+        "ts_s": 0.02,
+    }
+    u_lo = (-14.6 * p_max / 0.37, -14.6 * p_max / 0.37, -8.0 * p_max / 0.37, -8.0 * p_max / 0.37)
+    parts = (p0, p1, p2)
+    return Law(
+        config_hash="synthetic",
+        box_lo=box_lo,
+        box_hi=box_hi,
+        symmetry=Symmetry(axis=0, negate=(0, 1, 3), swap=(1, 0, 3, 2)),
+        u_lo=u_lo,
+        u_hi=(0.0, 0.0, 0.0, 0.0),
+        tree=tree,
+        partitions=parts,
+        tolerances={"eps": 1.0, "rho": 1.0, "gamma": 1.0},
+        stats={"partitions": 3, "regions": sum(len(p.regions) for p in parts), "depth_max": tree.depth_max()},
+        controller=controller,
+    )
