@@ -60,7 +60,10 @@ def _obj(law: art.Law) -> dict:
         (lambda o: o["tree"]["left"].__setitem__(0, 0), "tree.left[0]"),
         (lambda o: o["tree"]["leaf"].__setitem__(1, 7), "tree.leaf[1]"),
         (lambda o: o["partitions"][1]["regions"][0]["F"].pop(), "partitions[1].regions[0].F"),
-        (lambda o: o["partitions"][1]["regions"][0]["A"][0].__setitem__(0, "x"), "partitions[1].regions[0].A[0][0]"),
+        (
+            lambda o: o["partitions"][1]["regions"][0]["A"][0].__setitem__(0, "x"),
+            "partitions[1].regions[0].A[0][0]",
+        ),
         (lambda o: o["partitions"][0].__setitem__("lo", [0.0, -0.2, 16.0, -0.35]), "partitions[0]"),
         (lambda o: o["controller"].pop("m_kg"), "controller.m_kg"),
         (lambda o: o["symmetry"].__setitem__("swap", [0, 0, 1, 2]), "symmetry.swap"),
