@@ -1,0 +1,205 @@
+"""Settings of the high-fidelity vehicle plant (frozen dataclasses, loaded from YAML).
+
+The values live in ``plant/vehicle.yaml``, each with its source or reasoning.
+The range metadata here rejects physically meaningless values at load time
+(``hil.settings.load`` checks ``gt``/``ge``/``lt``/``le``); it is deliberately
+wider than any plausible car so that it never hides a legitimate variant.
+
+Helpers such as :meth:`PlantParams.static_wheel_loads` and
+:meth:`PlantParams.axle_cornering_stiffness` give the inputs of textbook
+formulas (single-track model, coasting resistance) so that tests can compare
+the integrated plant with physics computed independently of the integrator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+DEFAULT_PATH = Path(__file__).with_name("vehicle.yaml")
+
+
+def _num(unit: str, **bounds: float) -> Any:
+    """A float field with a unit and range bounds (keys gt/ge/lt/le)."""
+    return field(metadata={"unit": unit, **bounds})
+
+
+@dataclass(frozen=True)
+class BodyParams:
+    """Rigid body, geometry and the quasi-static load-transfer model."""
+
+    mass_kg: float = _num("kg", gt=300.0, le=10000.0)
+    yaw_inertia_kgm2: float = _num("kg m^2", gt=100.0, le=50000.0)
+    lf_m: float = _num("m", gt=0.3, le=4.0)  # CG to front axle
+    lr_m: float = _num("m", gt=0.3, le=4.0)  # CG to rear axle
+    track_front_m: float = _num("m", gt=0.8, le=2.5)
+    track_rear_m: float = _num("m", gt=0.8, le=2.5)
+    cg_height_m: float = _num("m", gt=0.1, le=1.5)
+    roll_centre_height_front_m: float = _num("m", ge=-0.2, le=1.0)
+    roll_centre_height_rear_m: float = _num("m", ge=-0.2, le=1.0)
+    roll_stiffness_front_nm_per_rad: float = _num("Nm/rad", gt=1000.0, le=1.0e6)
+    roll_stiffness_rear_nm_per_rad: float = _num("Nm/rad", gt=1000.0, le=1.0e6)
+    load_transfer_lag_s: float = _num("s", gt=0.0, le=0.5)
+
+
+@dataclass(frozen=True)
+class SteeringParams:
+    """Steering-wheel angle to road-wheel angle (both front wheels alike)."""
+
+    ratio: float = _num("-", gt=5.0, le=40.0)
+    compliance_rad_per_n: float = _num("rad/N", ge=0.0, le=1.0e-4)  # front lateral-force compliance steer
+
+
+@dataclass(frozen=True)
+class WheelParams:
+    """Wheel spin and rolling resistance."""
+
+    radius_m: float = _num("m", gt=0.15, le=0.7)  # effective rolling radius
+    inertia_front_kgm2: float = _num("kg m^2", gt=0.1, le=10.0)
+    inertia_rear_kgm2: float = _num("kg m^2", gt=0.1, le=10.0)
+    rolling_resistance_coeff: float = _num("-", ge=0.0, le=0.05)
+
+
+@dataclass(frozen=True)
+class EnvironmentParams:
+    """Road, air and gravity."""
+
+    gravity_mps2: float = _num("m/s^2", gt=9.7, le=9.9)
+    air_density_kgpm3: float = _num("kg/m^3", gt=0.5, le=1.5)
+    drag_area_m2: float = _num("m^2", ge=0.0, le=5.0)  # Cd * frontal area
+    road_friction_scale: float = _num("-", gt=0.05, le=1.5)  # MF lambda_mu on both directions
+
+
+@dataclass(frozen=True)
+class TyreParams:
+    """Magic Formula 5.2 subset (no camber, no shifts), ISO sign conventions.
+
+    Pure slip: the usual B, C, D, E factors with load dependence through
+    ``dfz = (Fz - fz_nominal) / fz_nominal``. Combined slip: the cosine
+    weighting functions G_xa (longitudinal force reduced by slip angle) and
+    G_yk (lateral force reduced by longitudinal slip). Transient slip: first
+    order relaxation lengths.
+    """
+
+    fz_nominal_n: float = _num("N", gt=500.0, le=20000.0)
+    pcx1: float = _num("-", gt=1.0, le=2.5)
+    pdx1: float = _num("-", gt=0.1, le=2.5)
+    pdx2: float = _num("-", ge=-1.0, le=0.5)
+    pex1: float = _num("-", ge=-10.0, le=1.0)
+    pex2: float = _num("-", ge=-10.0, le=10.0)
+    pex3: float = _num("-", ge=-10.0, le=10.0)
+    pex4: float = _num("-", ge=-1.0, le=1.0)
+    pkx1: float = _num("-", gt=1.0, le=100.0)
+    pkx2: float = _num("-", ge=-50.0, le=50.0)
+    pkx3: float = _num("-", ge=-5.0, le=5.0)
+    pcy1: float = _num("-", gt=0.5, le=2.5)
+    pdy1: float = _num("-", gt=0.1, le=2.5)
+    pdy2: float = _num("-", ge=-1.0, le=0.5)
+    pey1: float = _num("-", ge=-10.0, le=1.0)
+    pey2: float = _num("-", ge=-10.0, le=10.0)
+    pky1: float = _num("-", gt=1.0, le=100.0)  # positive here: Ky > 0 in this sign convention
+    pky2: float = _num("-", gt=0.2, le=10.0)
+    rbx1: float = _num("-", gt=0.0, le=100.0)
+    rbx2: float = _num("-", ge=-100.0, le=100.0)
+    rcx1: float = _num("-", gt=0.0, le=3.0)
+    rby1: float = _num("-", gt=0.0, le=100.0)
+    rby2: float = _num("-", ge=-100.0, le=100.0)
+    rby3: float = _num("rad", ge=-0.5, le=0.5)
+    rcy1: float = _num("-", gt=0.0, le=3.0)
+    relaxation_long_m: float = _num("m", gt=0.01, le=2.0)
+    relaxation_lat_m: float = _num("m", gt=0.01, le=2.0)
+
+    def cornering_stiffness(self, fz_n: float) -> float:
+        """Pure-slip cornering stiffness dFy/dalpha at alpha = 0 (N/rad), MF 5.2 K_y.
+
+        Independent of the road friction scale: MF 5.2 does not scale K_y with lambda_mu.
+        """
+        if fz_n <= 0.0:
+            return 0.0
+        fz0 = self.fz_nominal_n
+        return self.pky1 * fz0 * math.sin(2.0 * math.atan(fz_n / (self.pky2 * fz0)))
+
+    def peak_friction_lat(self, fz_n: float, road_friction_scale: float = 1.0) -> float:
+        """Peak lateral friction coefficient D_y / Fz at load ``fz_n``."""
+        dfz = (fz_n - self.fz_nominal_n) / self.fz_nominal_n
+        return (self.pdy1 + self.pdy2 * dfz) * road_friction_scale
+
+    def peak_friction_long(self, fz_n: float, road_friction_scale: float = 1.0) -> float:
+        """Peak longitudinal friction coefficient D_x / Fz at load ``fz_n``."""
+        dfz = (fz_n - self.fz_nominal_n) / self.fz_nominal_n
+        return (self.pdx1 + self.pdx2 * dfz) * road_friction_scale
+
+
+@dataclass(frozen=True)
+class BrakeParams:
+    """Electro-hydraulic brake unit, per caliper, and the pressure -> torque gains."""
+
+    gain_front_nm_per_bar: float = _num("Nm/bar", gt=0.0, le=100.0)
+    gain_rear_nm_per_bar: float = _num("Nm/bar", gt=0.0, le=100.0)
+    transport_delay_s: float = _num("s", ge=0.0, le=0.2)
+    time_constant_s: float = _num("s", gt=0.0, le=1.0)
+    build_rate_bar_per_s: float = _num("bar/s", gt=0.0, le=1.0e5)
+    release_rate_bar_per_s: float = _num("bar/s", gt=0.0, le=1.0e5)
+    p_max_bar: float = _num("bar", gt=0.0, le=400.0)
+
+
+@dataclass(frozen=True)
+class IntegrationParams:
+    """Fixed-step RK4 settings."""
+
+    dt_s: float = _num("s", gt=0.0, le=0.001)
+    slip_speed_floor_mps: float = _num("m/s", gt=0.0, le=5.0)  # relaxation damping floor at standstill
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Everything the plant needs; one YAML file, ``plant/vehicle.yaml``."""
+
+    body: BodyParams
+    steering: SteeringParams
+    wheels: WheelParams
+    environment: EnvironmentParams
+    tyre_front: TyreParams
+    tyre_rear: TyreParams
+    brakes: BrakeParams
+    integration: IntegrationParams
+
+    @property
+    def wheelbase_m(self) -> float:
+        return self.body.lf_m + self.body.lr_m
+
+    def static_wheel_loads(self) -> tuple[float, float]:
+        """Static vertical load per front wheel and per rear wheel (N), level road, at rest."""
+        b, g = self.body, self.environment.gravity_mps2
+        length = self.wheelbase_m
+        return b.mass_kg * g * b.lr_m / (2.0 * length), b.mass_kg * g * b.lf_m / (2.0 * length)
+
+    def axle_cornering_stiffness(self) -> tuple[float, float]:
+        """Front and rear axle cornering stiffness (N/rad) at static load: 2 * K_y(Fz_static).
+
+        The front value is the tyres' own; the steering compliance acts on top
+        of it (see :meth:`effective_front_cornering_stiffness`).
+        """
+        fz_f, fz_r = self.static_wheel_loads()
+        return 2.0 * self.tyre_front.cornering_stiffness(fz_f), 2.0 * self.tyre_rear.cornering_stiffness(fz_r)
+
+    def effective_front_cornering_stiffness(self) -> float:
+        """Front axle stiffness seen from the steering wheel: C_F / (1 + c_steer * C_F).
+
+        The road-wheel angle is reduced by ``compliance * Fy_front_axle``, which
+        puts the compliance in series with the tyres.
+        """
+        c_f, _ = self.axle_cornering_stiffness()
+        return c_f / (1.0 + self.steering.compliance_rad_per_n * c_f)
+
+    def delay_steps(self) -> int:
+        """EHB transport delay in integration steps; the delay must be a multiple of dt."""
+        n = round(self.brakes.transport_delay_s / self.integration.dt_s)
+        if abs(n * self.integration.dt_s - self.brakes.transport_delay_s) > 1e-9:
+            raise ValueError(
+                f"brakes.transport_delay_s = {self.brakes.transport_delay_s} s is not a multiple of "
+                f"integration.dt_s = {self.integration.dt_s} s"
+            )
+        return n
