@@ -1,0 +1,112 @@
+# ECU stability controller: prediction model (seed Section 2), references and OCP (Section 3).
+# The ECU's own copy of the vehicle data; the plant has its own file and is not read here.
+# Units SI unless the key says otherwise (_deg, _dps: degrees; _bar: bar).
+
+vehicle:
+  # Seed Table 1 (binding).
+  mass_kg: 1962.0
+  yaw_inertia_kgm2: 3382.0
+  lf_m: 1.10
+  lr_m: 1.57
+  track_m: 1.62
+  roll_stiffness_front_nmprad: 60000.0
+  roll_stiffness_rear_nmprad: 50000.0
+  # Roll geometry of (3)-(4) from the vehicle's design data (not in the seed): MacPherson
+  # front axle, roll centre near the ground; live rear axle with Panhard rod, roll centre high.
+  roll_centre_height_front_m: 0.08
+  roll_centre_height_rear_m: 0.40
+  # h': CG height 0.72 m (SUV 0.65-0.75 m) minus the roll-axis height under the CG,
+  # 0.08 + (0.40 - 0.08) * lF / (lF + lR) = 0.212 m  ->  0.51 m.
+  cg_to_roll_axis_m: 0.51
+  gravity_mps2: 9.81
+  # Steering-wheel angle -> road-wheel angle; SUV rack about 16:1.
+  steering_ratio: 16.0
+
+tyre:
+  # Simplified Magic Formula (9): Ds = mu_lateral * Fz, constant Bs, Cs per axle.
+  # Nominal dry asphalt.
+  mu_lateral: 1.0
+  # mu_lp of (11): peak longitudinal friction, same road.
+  mu_longitudinal: 1.0
+  # Cs: MF lateral shape factor pCy1 ~ 1.35 (ADAMS-handbook parameter set).
+  cs_front: 1.35
+  cs_rear: 1.35
+  # Bs: chosen so that Bs * Cs * mu * Fz,stat gives an SUV-tyre cornering stiffness
+  # (255/55 R18: ~155 kN/rad at 7 kN, less per kN at lighter loads is not modelled by a
+  # constant Bs): front 17 * 1.35 * 5659 N = 130 kN/rad, rear 18 * 1.35 * 3965 N = 96 kN/rad.
+  bs_front: 17.0
+  bs_rear: 18.0
+  # Cls of (10), a tuning parameter: 0.5 is the least-squares straight line through the
+  # friction ellipse sqrt(1 - (Fl/Dl)^2) over Fl/Dl in [0, 1].
+  cls_front: 0.5
+  cls_rear: 0.5
+  # Guard (not in the seed): loads used in (9)-(11) never drop below this, so that
+  # Dl = mu_lp * Fz stays away from zero at states far outside the model's validity.
+  fz_min_n: 200.0
+
+references:
+  # (15): ax,ref = 0 in the sine with dwell (seed 3.1.2), so Fx,ref = 0.
+  ax_ref_mps2: 0.0
+  # Kus of (17), rad of road-wheel angle per g of lateral acceleration.
+  understeer_gradient_rad: 0.04
+  # (18): maximum lateral acceleration in nominal friction conditions.
+  ay_max_mps2: 8.5
+  # (19): Cm * Ck = 1 keeps the slope of the linear reference at the origin;
+  # Cm = 1 saturates the reference at psidot_max.
+  cm: 1.0
+  ck: 1.0
+  # Gains of Mz,ref (16).
+  k_e: 1.0
+  k_alpha_r: 3.0
+  # Braking ratio: front share of the longitudinal force on each side.
+  b_ref: 0.75
+
+ocp:
+  # Seed Table 2.
+  ts_s: 0.02
+  np_steps: 3
+  nc_steps: 1
+  e_max_dps: 6.0
+  alpha_r_max_deg: 4.5
+  ipopt:
+    # Tight: the explicit synthesis compares its law against these solutions.
+    tol: 1.0e-8
+    acceptable_tol: 1.0e-6
+    max_iter: 200
+    mu_init: 1.0e-2
+    warm_start_bound_push: 1.0e-6
+    warm_start_mult_bound_push: 1.0e-6
+
+weights:
+  # Weights of (14).
+  r_fx: 0.1
+  r_mz: 1.0
+  r_b: 0.2
+  q_e: 1.0
+  q_alpha_r: 10.0
+
+scaling:
+  # Scaling factors of (14) and (16).
+  u_fx_n: 5000.0
+  u_mz_nm: 3000.0
+  u_b_n: 2000.0
+  # Slacks scaled by their bounds: N / Nsc = 1 means a violation as large as the bound.
+  n_e_radps: 0.10471975511965977  # 6 deg/s
+  n_alpha_r_rad: 0.07853981633974483  # 4.5 deg
+
+brakes:
+  # Caliper torque per bar from the brake design data: front 2 x pad mu 0.35 x piston
+  # 15 cm^2 x effective radius 0.139 m = 14.6 Nm/bar; rear 2 x 0.35 x 11.3 cm^2 x 0.125 m.
+  gain_front_nm_per_bar: 14.6
+  gain_rear_nm_per_bar: 9.9
+  # Effective rolling radius of the 255/55 R18 tyre.
+  wheel_radius_m: 0.365
+  # Maximum caliper pressure the ECU requests (EHB unit 150-180 bar).
+  p_max_bar: 180.0
+  # Requests below this are sent as 0 bar (below the EHB's resolution; also removes
+  # interior-point residuals of a solution that sits on Fl = 0).
+  p_deadband_bar: 0.1
+
+esc:
+  # Below this speed the ESC is passive (the model divides by v; 18 km/h).
+  v_min_mps: 5.0
