@@ -76,6 +76,8 @@ class EnvironmentParams:
 class TyreParams:
     """Magic Formula 5.2 subset (no camber, no shifts), ISO sign conventions.
 
+    All shifts (S_H, S_V, and the combined-slip shift r_By3) are left out, so
+    the tyre is left/right symmetric and left and right manoeuvres mirror.
     Pure slip: the usual B, C, D, E factors with load dependence through
     ``dfz = (Fz - fz_nominal) / fz_nominal``. Combined slip: the cosine
     weighting functions G_xa (longitudinal force reduced by slip angle) and
@@ -106,7 +108,6 @@ class TyreParams:
     rcx1: float = _num("-", gt=0.0, le=3.0)
     rby1: float = _num("-", gt=0.0, le=100.0)
     rby2: float = _num("-", ge=-100.0, le=100.0)
-    rby3: float = _num("rad", ge=-0.5, le=0.5)
     rcy1: float = _num("-", gt=0.0, le=3.0)
     relaxation_long_m: float = _num("m", gt=0.01, le=2.0)
     relaxation_lat_m: float = _num("m", gt=0.01, le=2.0)

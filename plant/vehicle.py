@@ -65,8 +65,8 @@ P_TYRE_R = P_TYRE_F + N_TYRE
 N_P = P_TYRE_R + N_TYRE
 (T_FZ0, T_PCX1, T_PDX1, T_PDX2, T_PEX1, T_PEX2, T_PEX3, T_PEX4, T_PKX1, T_PKX2, T_PKX3,
  T_PCY1, T_PDY1, T_PDY2, T_PEY1, T_PEY2, T_PKY1, T_PKY2,
- T_RBX1, T_RBX2, T_RCX1, T_RBY1, T_RBY2, T_RBY3, T_RCY1, T_SIGX, T_SIGY) = range(27)
-assert N_TYRE == 27, "TyreParams and the kernel's tyre layout disagree"
+ T_RBX1, T_RBX2, T_RCX1, T_RBY1, T_RBY2, T_RCY1, T_SIGX, T_SIGY) = range(26)
+assert N_TYRE == 26, "TyreParams and the kernel's tyre layout disagree"
 
 # --- auxiliary outputs of the right-hand side --------------------------------------------------------
 A_FZ, A_FX, A_FY = 0, 4, 8  # 4 each: vertical load, tyre-frame Fx, Fy
@@ -123,7 +123,7 @@ def _magic_formula(p, o, kappa, slip, fz, mu):
     # combined slip: cosine weighting functions (no shifts, so the normalising denominators are 1)
     bxa = p[o + T_RBX1] * math.cos(math.atan(p[o + T_RBX2] * kappa))
     gxa = max(math.cos(p[o + T_RCX1] * math.atan(bxa * slip)), 0.0)
-    byk = p[o + T_RBY1] * math.cos(math.atan(p[o + T_RBY2] * (slip - p[o + T_RBY3])))
+    byk = p[o + T_RBY1] * math.cos(math.atan(p[o + T_RBY2] * slip))
     gyk = max(math.cos(p[o + T_RCY1] * math.atan(byk * kappa)), 0.0)
     return gxa * fx0, gyk * fy0
 
@@ -398,7 +398,8 @@ class Plant:
         aux = self._aux.tolist()
         vx, vy, r = x[SVX], x[SVY], x[SR]
         beta = math.atan2(vy, vx)
-        v_ref = vx if abs(vx) > 1e-3 else 1e-3
+        # the seed's alpha_R; below 1 m/s forward speed (a car spun round) the divisor is held at 1 m/s
+        v_ref = max(vx, 1.0)
         return Measurement(
             t_s=self.t_s,
             x_m=x[SX],

@@ -55,7 +55,10 @@ tyre_front: &tyre                         # 255/55 R18 SUV tyre, MF 5.2 subset
   pkx3: 0.21253                           # ADAMS
   pcy1: 1.3507                            # ADAMS
   pdy1: 1.0489                            # ADAMS
-  pdy2: -0.18033                          # ADAMS (load sensitivity: the reason load transfer costs axle grip)
+  pdy2: -0.30                             # load sensitivity of peak lateral friction: ADAMS has -0.18 for a car
+                                          # tyre; SUV/light-truck tyres run at lower load reserve and published
+                                          # MF 5.2 sets span about -0.05 to -0.4. This is what makes lateral load
+                                          # transfer cost axle grip (and the light rear axle lose more of it)
   pey1: -0.0074722                        # ADAMS
   pey2: -0.0063208                        # ADAMS
   pky1: 28.0                              # ADAMS |pKy1| = 21.92 scaled by 1.28 so that K_y(7 kN) ~ 155 kN/rad,
@@ -65,15 +68,17 @@ tyre_front: &tyre                         # 255/55 R18 SUV tyre, MF 5.2 subset
   rbx2: -13.778                           # ADAMS
   rcx1: 1.2568                            # ADAMS
   rby1: 7.1433                            # ADAMS (combined slip G_yk)
-  rby2: 9.1916                            # ADAMS
-  rby3: -0.027856                         # ADAMS
+  rby2: 9.1916                            # ADAMS (its shift rBy3 is left out: symmetric tyre, mirrored manoeuvres)
   rcy1: 1.0719                            # ADAMS
   relaxation_long_m: 0.15                 # longitudinal relaxation length, 0.1-0.2 m for car tyres (Pacejka,
                                           # "Tire and Vehicle Dynamics", ch. 7); also regularises slip at standstill
   relaxation_lat_m: 0.40                  # lateral relaxation length, ~0.6 x R0 for car tyres (ADAMS pTy1 R0 scaled)
 
-tyre_rear:                                # the same tyre on the rear axle (YAML merge of the front set)
+tyre_rear:                                # the same tyre on the rear axle (YAML merge of the front set) ...
   <<: *tyre
+  pky1: 25.0                              # ... but an effective rear axle ~11 % softer in cornering: the live
+                                          # axle's lateral compliance (Panhard-rod and link bushings) steers the
+                                          # axle toward oversteer, which acts as a lower tyre cornering stiffness
 
 brakes:
   gain_front_nm_per_bar: 14.6             # 2 x pad mu 0.35 x piston 15 cm^2 x effective radius 0.139 m (DESIGN.md)
