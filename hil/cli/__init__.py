@@ -16,6 +16,8 @@ from hil.settings import ConfigError
 # Module names under hil.cli, in the order ``brakehil --help`` lists them.
 SUBCOMMANDS = [
     "bench",
+    "series",
+    "sim",
 ]
 
 

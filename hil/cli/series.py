@@ -1,0 +1,155 @@
+"""``brakehil series``: the whole R13-H test (SIS for A, then the SWD series), with summary and report.
+
+Exit status 0 when the series ran, whatever the car's result: a passive SUV that
+fails R13-H is a result, not an error. Options that are not built yet (a bus
+other than ``none``) are usage errors (exit 2) that name the option.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from hil import controllers, settings
+from hil.cli import UsageError
+from hil.r13h import DIRECTIONS, parse_amplitude
+from hil.report import SeriesOutput, write_report
+from hil.series import BUSES, MODES, LoopUnavailable, SeriesResult, format_table, run_series, write_outputs
+from hil.testconfig import DEFAULT_PATH as TEST_CONFIG
+from hil.testconfig import TestSettings
+from plant.params import DEFAULT_PATH as PLANT_CONFIG
+from plant.params import PlantParams
+
+
+def add_common_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by ``series`` and ``sim``."""
+    p.add_argument(
+        "--controller",
+        choices=controllers.CONTROLLERS,
+        default="passive",
+        help="controller block (default: passive = ESC off)",
+    )
+    p.add_argument(
+        "--bus",
+        choices=BUSES,
+        default="none",
+        help="closed loop over this bus; none = in-process (default: none)",
+    )
+    p.add_argument(
+        "--mode",
+        choices=MODES,
+        default="lockstep",
+        help="lockstep (simulated time waits for the ECU) or realtime (default: lockstep)",
+    )
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    p.add_argument(
+        "--a-deg",
+        type=float,
+        metavar="DEG",
+        help="use this steering amplitude A instead of running the slowly increasing steer",
+    )
+    p.add_argument(
+        "--compare",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="DIR",
+        help="overlay the results in these output directories (e.g. a passive series)",
+    )
+    p.add_argument("--no-report", action="store_true", help="write summary.json and CSVs only, no plots")
+    p.add_argument(
+        "--test-config",
+        type=Path,
+        default=TEST_CONFIG,
+        metavar="YAML",
+        help=f"R13-H procedure settings (default: {TEST_CONFIG.name})",
+    )
+    p.add_argument(
+        "--plant-config",
+        type=Path,
+        default=PLANT_CONFIG,
+        metavar="YAML",
+        help=f"plant parameters (default: {PLANT_CONFIG.name})",
+    )
+    p.add_argument(
+        "--controller-config",
+        type=Path,
+        default=None,
+        metavar="YAML",
+        help="NMPC settings for implicit/explicit (default: ecu/controller.yaml)",
+    )
+
+
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("series", help="run the R13-H sine-with-dwell test series", description=__doc__)
+    add_common_options(p)
+    p.add_argument(
+        "--direction",
+        choices=("both", *DIRECTIONS),
+        default="both",
+        help="left = counter-clockwise first (default: both)",
+    )
+    p.add_argument(
+        "--amplitudes",
+        metavar="LIST",
+        help="comma-separated amplitudes instead of the regulation's series, e.g. 1.5A,4.0A,103.2deg",
+    )
+    p.set_defaults(func=run)
+
+
+def check_amplitude(text: str) -> None:
+    """Reject a malformed amplitude before anything runs (the value in deg needs A)."""
+    try:
+        parse_amplitude(text, 1.0)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def execute(args: argparse.Namespace, *, directions: tuple[str, ...], amplitudes: list[str] | None) -> int:
+    """Run, write outputs and the report, print the table; shared by ``series`` and ``sim``."""
+    if args.a_deg is not None and not (math.isfinite(args.a_deg) and 0.0 < args.a_deg <= 360.0):
+        raise UsageError(f"--a-deg {args.a_deg}: must be in (0, 360] deg")
+    for text in amplitudes or []:
+        check_amplitude(text)
+    compare = []
+    for directory in args.compare:
+        try:
+            compare.append(SeriesOutput.load(directory))
+        except ValueError as exc:
+            raise UsageError(f"--compare: {exc}") from None
+    test = settings.load(TestSettings, args.test_config)
+    plant_params = settings.load(PlantParams, args.plant_config)
+    try:
+        result: SeriesResult = run_series(
+            args.controller,
+            bus=args.bus,
+            mode=args.mode,
+            directions=directions,
+            amplitudes=amplitudes,
+            a_deg=args.a_deg,
+            test=test,
+            plant_params=plant_params,
+            controller_config=args.controller_config,
+        )
+    except LoopUnavailable as exc:
+        raise UsageError(str(exc)) from None
+    except controllers.ControllerUnavailable as exc:
+        raise UsageError(f"--controller {args.controller}: {exc}") from None
+    summary = write_outputs(result, args.out)
+    print(format_table(summary))
+    print(f"summary: {args.out / 'summary.json'}  (series wall time {result.wall_s:.1f} s)")
+    if not args.no_report:
+        page = write_report(SeriesOutput.load(args.out), compare)
+        print(f"report: {page}")
+    sys.stdout.flush()
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    directions = DIRECTIONS if args.direction == "both" else (args.direction,)
+    amplitudes = [a.strip() for a in args.amplitudes.split(",") if a.strip()] if args.amplitudes else None
+    if args.amplitudes is not None and not amplitudes:
+        raise UsageError("--amplitudes: empty list")
+    return execute(args, directions=directions, amplitudes=amplitudes)

@@ -1,0 +1,80 @@
+"""Controller blocks by name: ``passive``, ``implicit`` (CasADi/IPOPT NMPC), ``explicit`` (the C law).
+
+The harness is the layer that loads configurations and wires blocks, so the
+factory lives here, not in ``ecu/``. A controller whose block is not importable
+or not built on this machine is a :class:`ControllerUnavailable` error that
+says why — never a silent fallback to another controller.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from pathlib import Path
+
+from ecu.interface import Controller, PassiveController
+from hil import settings
+
+CONTROLLERS = ("passive", "implicit", "explicit")
+
+
+class ControllerUnavailable(RuntimeError):
+    """The named controller cannot be built here (module missing, library not compiled, ...)."""
+
+
+def _controller_config(name: str, config_path: Path | None):
+    try:
+        config_mod = importlib.import_module("ecu.config")
+    except ImportError as exc:
+        raise ControllerUnavailable(
+            f"controller {name!r} needs ecu.config, which cannot be imported: {exc}"
+        ) from None
+    path = config_path if config_path is not None else config_mod.DEFAULT_PATH
+    return settings.load(config_mod.ControllerConfig, path)
+
+
+def make_controller(name: str, *, config_path: Path | None = None) -> Controller:
+    """A fresh controller block. ``config_path`` overrides ``ecu/controller.yaml`` for the implicit
+    NMPC; the explicit law carries its own settings in its artifact (ecu/explicit/law.json).
+
+    Raises ValueError for an unknown name, ControllerUnavailable when the block is not
+    built, and ConfigError (from the loader) for a bad configuration file.
+    """
+    if name == "passive":
+        return PassiveController()
+    if name == "implicit":
+        cfg = _controller_config(name, config_path)
+        try:
+            implicit = importlib.import_module("ecu.implicit")
+        except ImportError as exc:
+            raise ControllerUnavailable(f"controller 'implicit' is not available: {exc}") from None
+        return implicit.ImplicitNmpc(cfg)
+    if name == "explicit":
+        try:
+            firmware = importlib.import_module("ecu.firmware")
+            artifact = importlib.import_module("ecu.explicit.artifact")
+        except ImportError as exc:
+            raise ControllerUnavailable(f"controller 'explicit' is not available yet: {exc}") from None
+        try:
+            return firmware.FirmwareController()
+        except (firmware.FirmwareError, artifact.LawError, OSError) as exc:
+            raise ControllerUnavailable(f"controller 'explicit': the compiled law is not usable: {exc}") \
+                from None
+    raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}")
+
+
+def yaw_rate_error_bound_radps(name: str, *, config_path: Path | None = None) -> float:
+    """The yaw-rate error bound e_max the NMPCs use (for plots), NaN for the passive car."""
+    if name == "passive":
+        return math.nan
+    return float(_controller_config(name, config_path).ocp.e_max_radps)
+
+
+def stability_bounds(*, config_path: Path | None = None) -> dict[str, float]:
+    """The NMPC's bounds e_max and alphaR_max (deg/s, deg), drawn in every run's plots
+    (the passive car too, to show how far it leaves them); empty when ecu.config is absent."""
+    try:
+        cfg = _controller_config("bounds", config_path)
+    except ControllerUnavailable:
+        return {}
+    return {"e_max_dps": float(cfg.ocp.e_max_dps), "alpha_r_max_deg": float(cfg.ocp.alpha_r_max_deg)}

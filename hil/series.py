@@ -1,0 +1,418 @@
+"""The R13-H test series: SIS to find A, then the SWD amplitude series, judged and written out.
+
+:func:`run_series` is the one entry point for every loop: it picks the loop for
+``bus`` and ``mode`` in :func:`make_loop` (in-process for ``bus="none"``; the bus
+harness plugs in there), drives the manoeuvres through it, and judges every
+record with :mod:`hil.r13h`. :func:`write_outputs` writes ``summary.json`` and
+one CSV per run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from tqdm import tqdm
+
+from hil import controllers, settings
+from hil.closedloop import InProcessLoop, RunResult, SteeringProfile, StopCondition, Timeseries
+from hil.r13h import (
+    DIRECTIONS,
+    Amplitude,
+    MetricsError,
+    SisFit,
+    SwdMetrics,
+    amplitude_series,
+    evaluate_sis,
+    evaluate_swd,
+    parse_amplitude,
+    sis_profile,
+    steering_amplitude,
+    swd_profile,
+)
+from hil.testconfig import G_MPS2, TestSettings
+from plant.params import PlantParams
+
+BUSES = ("auto", "socketcan", "udp", "virtual", "none")
+MODES = ("lockstep", "realtime")
+BUILT_BUSES = ("none",)
+
+
+class LoopUnavailable(ValueError):
+    """The requested bus/mode combination is not built; the message names the option."""
+
+
+class Loop(Protocol):
+    """Executes one manoeuvre from a fresh start and returns its record."""
+
+    def run(
+        self, profile: SteeringProfile, *, v0_mps: float, stop: StopCondition | None = None
+    ) -> Timeseries: ...
+
+
+def make_loop(
+    controller: str,
+    *,
+    bus: str,
+    mode: str,
+    plant_params: PlantParams,
+    test: TestSettings,
+    controller_config: Path | None = None,
+) -> Loop:
+    """The closed loop for ``bus`` and ``mode``.
+
+    ``bus="none"`` is the in-process loop, lockstep by construction. The bus harness
+    adds its loop here: an object whose ``run(profile, v0_mps=..., stop=...)`` returns
+    the same :class:`Timeseries` from the recorded frames.
+    """
+    if bus not in BUSES:
+        raise LoopUnavailable(f"--bus {bus}: unknown; expected one of {', '.join(BUSES)}")
+    if mode not in MODES:
+        raise LoopUnavailable(f"--mode {mode}: unknown; expected one of {', '.join(MODES)}")
+    if bus == "none":
+        if mode != "lockstep":
+            raise LoopUnavailable(
+                f"--mode {mode} needs a bus; with --bus none the loop runs in-process, in lockstep"
+            )
+        return InProcessLoop(
+            plant_params,
+            controllers.make_controller(controller, config_path=controller_config),
+            test.closed_loop,
+            yaw_rate_bound_radps=controllers.yaw_rate_error_bound_radps(
+                controller, config_path=controller_config
+            ),
+        )
+    raise LoopUnavailable(f"--bus {bus} is not available yet (built: {', '.join(BUILT_BUSES)})")
+
+
+@dataclass(frozen=True)
+class SisResult:
+    """The slowly-increasing-steer runs and the amplitude A they give."""
+
+    runs: list[RunResult]
+    fits: list[SisFit]
+    A_mean_deg: float  # before rounding
+    A_spread_deg: float  # max - min over the runs (0 for identical, deterministic runs)
+    A_deg: float  # rounded
+
+
+@dataclass(frozen=True)
+class SeriesResult:
+    """A whole series (or a single run): what ran, A, every run with its evaluation."""
+
+    controller: str
+    bus: str
+    mode: str
+    A_deg: float
+    A_source: str  # "sis" (determined here) or "given"
+    sis: SisResult | None
+    runs: list[RunResult]
+    wall_s: float
+    config_hash: str
+    criteria: dict[str, float] = field(default_factory=dict)  # the thresholds the runs were judged by
+    bounds: dict[str, float] = field(default_factory=dict)  # e_max_dps, alpha_r_max_deg for plots
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.runs) and all(_run_passed(r) for r in self.runs)
+
+    def summary(self) -> dict:
+        """The content of ``summary.json`` (CSV paths relative to the output directory)."""
+        swd = [_run_entry(r) for r in self.runs]
+        failed = [e["name"] for e in swd if not e["pass"]]
+        disp = [e["lateral_displacement_m"] for e in swd if e["responsiveness_required"]]
+        summary: dict = {
+            "controller": self.controller,
+            "bus": self.bus,
+            "mode": self.mode,
+            "A_deg": self.A_deg,
+            "A_source": self.A_source,
+            "pass": self.passed,
+            "failed_runs": failed,
+            "worst": {
+                "J1_pct": _nanmax([e["J1_pct"] for e in swd]),
+                "J2_pct": _nanmax([e["J2_pct"] for e in swd]),
+                "min_lateral_displacement_m": _nanmin(disp),
+            },
+            "criteria": self.criteria,
+            "bounds": self.bounds,
+            "wall_s": round(self.wall_s, 3),
+            "config_hash": self.config_hash,
+            "runs": swd,
+        }
+        if self.sis is not None:
+            summary["sis"] = {
+                "A_mean_deg": self.sis.A_mean_deg,
+                "A_spread_deg": self.sis.A_spread_deg,
+                "runs": [
+                    {**json.loads(fit.to_json()), "name": run.name, "timeseries": f"runs/{run.name}.csv"}
+                    for run, fit in zip(self.sis.runs, self.sis.fits, strict=True)
+                ],
+            }
+        return _clean(summary)
+
+    def to_json(self) -> str:
+        return json.dumps(self.summary(), indent=2)
+
+
+def _nanmax(values: list) -> float:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    return max(v) if v else math.nan
+
+
+def _nanmin(values: list) -> float:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    return min(v) if v else math.nan
+
+
+def _clean(value: object) -> object:
+    """JSON-safe: NaN/Inf -> null, numpy scalars -> Python."""
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _run_passed(run: RunResult) -> bool:
+    return isinstance(run.metrics, SwdMetrics) and run.metrics.passed and run.timeseries.all_finite()
+
+
+def _run_entry(run: RunResult) -> dict:
+    ts, m = run.timeseries, run.metrics
+    entry: dict = {
+        "name": run.name,
+        "direction": run.direction,
+        "amplitude_A": run.amplitude_A,
+        "amplitude_deg": round(run.amplitude_deg, 6),
+        "J1_pct": math.nan,
+        "J2_pct": math.nan,
+        "yaw_rate_peak_dps": math.nan,
+        "lateral_displacement_m": math.nan,
+        "responsiveness_required": False,
+        "pass": _run_passed(run),
+        "max_abs_beta_deg": float(np.degrees(np.max(np.abs(ts.beta_rad)))),
+        "max_abs_alpha_r_deg": float(np.degrees(np.max(np.abs(ts.alpha_r_rad)))),
+        "final_speed_kph": float(3.6 * ts.vx_mps[-1]),
+        "timeseries": f"runs/{run.name}.csv",
+        "all_finite": ts.all_finite(),
+        "max_p_req_bar": float(np.max(ts.p_req_bar)),
+        "wall_s": round(run.wall_s, 4),
+    }
+    if isinstance(m, SwdMetrics):
+        # the path of the CG in the earth frame, as a cross-check of the integrated ay
+        at = m.bos_s + 1.07
+        path = m.direction_sign * (float(np.interp(at, ts.t_s, ts.y_m)) - float(ts.y_m[0]))
+        entry.update(
+            {
+                "J1_pct": m.J1_pct,
+                "J2_pct": m.J2_pct,
+                "yaw_rate_peak_dps": m.yaw_rate_peak_dps,
+                "lateral_displacement_m": m.lateral_displacement_m,
+                "lateral_displacement_path_m": path,
+                "responsiveness_required": m.responsiveness_required,
+                "J1_pass": m.J1_pass,
+                "J2_pass": m.J2_pass,
+                "displacement_pass": m.displacement_pass,
+                "metrics": json.loads(m.to_json()),
+            }
+        )
+    else:
+        entry["error"] = str(m)
+    return entry
+
+
+def _sis_stop(limit_mps2: float) -> StopCondition:
+    return lambda meas: abs(meas.ay_mps2) >= limit_mps2
+
+
+def run_sis(
+    loop: Loop, test: TestSettings, directions: tuple[str, ...], bar: tqdm | None = None
+) -> SisResult:
+    """SIS runs_per_direction times in each direction (all run; the plant is deterministic,
+    so repeats are identical and the spread shows it), A = rounded mean of the fits."""
+    runs: list[RunResult] = []
+    fits: list[SisFit] = []
+    v0 = test.sis.speed_kph / 3.6
+    for direction in directions:
+        for k in range(1, test.sis.runs_per_direction + 1):
+            name = f"sis_{direction}_{k}"
+            if bar is not None:
+                bar.set_postfix_str(name)
+            profile = sis_profile(test.sis, direction)  # type: ignore[arg-type]
+            t0 = time.perf_counter()
+            ts = loop.run(profile, v0_mps=v0, stop=_sis_stop(test.sis.ay_stop_g * G_MPS2))
+            fit = evaluate_sis(
+                ts.t_s,
+                ts.swa_rad,
+                ts.ay_mps2,
+                direction=direction,
+                t_steer_s=profile.t_start_s,
+                filters=test.filters,
+                sis=test.sis,
+            )
+            runs.append(
+                RunResult(name, "sis", direction, math.nan, math.nan, ts, fit, time.perf_counter() - t0)
+            )
+            fits.append(fit)
+            if bar is not None:
+                bar.update()
+    a = [f.A_deg for f in fits]
+    return SisResult(
+        runs, fits, float(np.mean(a)), float(np.ptp(a)), steering_amplitude(fits, test.sis.rounding_deg)
+    )
+
+
+def run_swd(loop: Loop, test: TestSettings, amplitude: Amplitude, direction: str) -> RunResult:
+    """One sine-with-dwell run, judged. A record that cannot be evaluated is a failed run
+    that carries the reason (never an exception that loses the rest of the series)."""
+    name = f"{direction}_{amplitude.label}"
+    profile = swd_profile(test.swd, test.criteria, amplitude.amplitude_deg, direction)  # type: ignore[arg-type]
+    t0 = time.perf_counter()
+    ts = loop.run(profile, v0_mps=test.swd.speed_kph / 3.6)
+    metrics: object
+    try:
+        metrics = evaluate_swd(
+            ts.t_s,
+            ts.swa_rad,
+            ts.yaw_rate_radps,
+            ts.ay_mps2,
+            amplitude_A=amplitude.amplitude_A,
+            filters=test.filters,
+            criteria=test.criteria,
+        )
+    except MetricsError as exc:
+        metrics = exc
+    return RunResult(
+        name,
+        "swd",
+        direction,
+        amplitude.amplitude_A,
+        amplitude.amplitude_deg,
+        ts,
+        metrics,
+        time.perf_counter() - t0,
+    )
+
+
+def run_series(
+    controller: str,
+    *,
+    bus: str = "none",
+    mode: str = "lockstep",
+    directions: tuple[str, ...] = DIRECTIONS,
+    amplitudes: list[str] | None = None,
+    a_deg: float | None = None,
+    test: TestSettings,
+    plant_params: PlantParams,
+    controller_config: Path | None = None,
+    progress: bool = True,
+) -> SeriesResult:
+    """SIS (unless ``a_deg`` is given), then the SWD series in each direction.
+
+    ``amplitudes`` are strings like ``"4.0A"`` or ``"103.2deg"`` (ValueError names a bad
+    one); None runs the regulation's series for the A found.
+    """
+    started = time.perf_counter()
+    loop = make_loop(
+        controller,
+        bus=bus,
+        mode=mode,
+        plant_params=plant_params,
+        test=test,
+        controller_config=controller_config,
+    )
+    if a_deg is not None and not (math.isfinite(a_deg) and a_deg > 0.0):
+        raise ValueError(f"A = {a_deg!r} deg: must be a positive number")
+    n_sis = 0 if a_deg is not None else 2 * test.sis.runs_per_direction
+    with tqdm(
+        total=n_sis, desc=f"R13-H {controller}", unit="run", disable=None if progress else True, leave=False
+    ) as bar:
+        sis = run_sis(loop, test, DIRECTIONS, bar) if a_deg is None else None
+        a = a_deg if sis is None else sis.A_deg
+        steps = [parse_amplitude(s, a) for s in amplitudes] if amplitudes else amplitude_series(test.swd, a)
+        bar.total = n_sis + len(steps) * len(directions)
+        bar.refresh()
+        runs = []
+        for direction in directions:
+            for step in steps:
+                bar.set_postfix_str(f"{direction}_{step.label}")
+                runs.append(run_swd(loop, test, step, direction))
+                bar.update()
+    return SeriesResult(
+        controller=controller,
+        bus=bus,
+        mode=mode,
+        A_deg=a,
+        A_source="sis" if sis is not None else "given",
+        sis=sis,
+        runs=runs,
+        wall_s=time.perf_counter() - started,
+        config_hash=settings.config_hash(test, plant_params),
+        criteria={
+            "J1_max_pct": test.criteria.j1_max_pct,
+            "J2_max_pct": test.criteria.j2_max_pct,
+            "lateral_displacement_min_m": test.criteria.displacement_min_m,
+            "responsiveness_min_A": test.criteria.responsiveness_min_A,
+        },
+        bounds=controllers.stability_bounds(config_path=controller_config),
+    )
+
+
+def write_outputs(result: SeriesResult, out_dir: Path) -> dict:
+    """``out_dir/summary.json`` and ``out_dir/runs/<name>.csv`` for every run (SIS included)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for run in (*(result.sis.runs if result.sis else ()), *result.runs):
+        run.timeseries.write_csv(out_dir / "runs" / f"{run.name}.csv")
+    summary = result.summary()
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def format_table(summary: dict) -> str:
+    """The summary as a plain-text table (what the CLI prints)."""
+    lines = [
+        f"R13-H sine with dwell: controller {summary['controller']}, bus {summary['bus']}, "
+        f"mode {summary['mode']}, A = {summary['A_deg']:.1f} deg ({summary['A_source']})",
+        f"{'run':<14}{'SWA deg':>9}{'J1 %':>8}{'J2 %':>8}{'disp m':>8}{'|beta|':>8}{'|aR|':>7}"
+        f"{'v end':>7}  result",
+    ]
+
+    def num(v: float | None, fmt: str) -> str:
+        return "-" if v is None else format(v, fmt)
+
+    for r in summary["runs"]:
+        disp = num(r["lateral_displacement_m"], ".2f") + ("" if r["responsiveness_required"] else " ")
+        why = []
+        if not r.get("J1_pass", False):
+            why.append("J1")
+        if not r.get("J2_pass", False):
+            why.append("J2")
+        if not r.get("displacement_pass", True):
+            why.append("disp")
+        if "error" in r:
+            why = [r["error"]]
+        result = "pass" if r["pass"] else "FAIL " + ",".join(why)
+        lines.append(
+            f"{r['name']:<14}{r['amplitude_deg']:>9.1f}"
+            f"{num(r['J1_pct'], '.1f'):>8}{num(r['J2_pct'], '.1f'):>8}"
+            f"{disp:>9}{num(r['max_abs_beta_deg'], '.1f'):>7}{num(r['max_abs_alpha_r_deg'], '.1f'):>7}"
+            f"{num(r['final_speed_kph'], '.1f'):>7}  {result}"
+        )
+    worst = summary["worst"]
+    lines.append(
+        f"overall: {'PASS' if summary['pass'] else 'FAIL'}  (worst J1 {num(worst['J1_pct'], '.1f')} %, "
+        f"worst J2 {num(worst['J2_pct'], '.1f')} %, min displacement "
+        f"{num(worst['min_lateral_displacement_m'], '.2f')} m; {len(summary['failed_runs'])} of "
+        f"{len(summary['runs'])} runs fail)"
+    )
+    return "\n".join(lines)
