@@ -61,7 +61,7 @@ tyre_front: &tyre                         # 255/55 R18 SUV tyre, MF 5.2 subset
                                           # transfer cost axle grip (and the light rear axle lose more of it)
   pey1: -0.0074722                        # ADAMS
   pey2: -0.0063208                        # ADAMS
-  pky1: 28.0                              # ADAMS |pKy1| = 21.92 scaled by 1.28 so that K_y(7 kN) ~ 155 kN/rad,
+  pky1: 29.7                              # ADAMS |pKy1| = 21.92 scaled by 1.35 so that K_y(7 kN) ~ 155 kN/rad,
                                           # the cornering stiffness of a 255/55 R18 SUV tyre (DESIGN.md)
   pky2: 2.0012                            # ADAMS
   rbx1: 13.276                            # ADAMS (combined slip G_xa)
@@ -76,7 +76,7 @@ tyre_front: &tyre                         # 255/55 R18 SUV tyre, MF 5.2 subset
 
 tyre_rear:                                # the same tyre on the rear axle (YAML merge of the front set) ...
   <<: *tyre
-  pky1: 25.0                              # ... but an effective rear axle ~11 % softer in cornering: the live
+  pky1: 26.4                              # ... but an effective rear axle ~11 % softer in cornering: the live
                                           # axle's lateral compliance (Panhard-rod and link bushings) steers the
                                           # axle toward oversteer, which acts as a lower tyre cornering stiffness
 
