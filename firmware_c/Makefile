@@ -1,0 +1,74 @@
+# firmware_c: the explicit NMPC law in C99 (hand-written evaluator + generated tables).
+#
+#   make              build/libenmpc.so        shared library for ctypes (ecu/firmware.py)
+#   make asan         build/libenmpc_asan.so   the same with AddressSanitizer + UBSan (tests)
+#   make bench        build/enmpc_bench        native timing loop (brakehil bench)
+#   make mcu          build/mcu/enmpc_mcu.elf  Cortex-M4F cross-build (arm-none-eabi-gcc), prints flash/RAM
+#   make cppcheck     static analysis, must be clean (suppressions justified in cppcheck.supp)
+#
+# GEN_DIR selects the generated tables (default: the committed law); BUILD_DIR the output
+# directory. Tests build synthetic laws with GEN_DIR=... BUILD_DIR=... .
+# The generated tables come from `brakehil codegen` (python -m ecu.codegen); this Makefile
+# never runs Python, so it builds on a machine with only a C compiler.
+
+CC ?= cc
+GEN_DIR ?= generated
+BUILD_DIR ?= build
+STORAGE ?= DOUBLE
+
+CSTD := -std=c99
+WARN := -Wall -Wextra -Werror -pedantic -Wshadow -Wstrict-prototypes -Wmissing-prototypes
+CPPFLAGS_ALL := -Iinclude -Isrc -I$(GEN_DIR) -DENMPC_STORAGE_$(STORAGE)
+SRCS := $(wildcard src/*.c) $(GEN_DIR)/enmpc_law_data.c
+HDRS := $(wildcard include/*.h src/*.h) $(GEN_DIR)/enmpc_law_data.h
+
+ARM_CC := arm-none-eabi-gcc
+ARM_SIZE := arm-none-eabi-size
+ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -Os \
+             -ffunction-sections -fdata-sections
+MCU_DIR := $(BUILD_DIR)/mcu
+
+.PHONY: all asan bench mcu cppcheck clean
+
+all: $(BUILD_DIR)/libenmpc.so
+
+$(BUILD_DIR)/libenmpc.so: $(SRCS) $(HDRS) Makefile
+	@mkdir -p $(BUILD_DIR)
+	$(CC) $(CSTD) -O2 $(WARN) -fPIC -shared $(CPPFLAGS_ALL) -o $@ $(SRCS) -lm
+
+asan: $(BUILD_DIR)/libenmpc_asan.so
+
+$(BUILD_DIR)/libenmpc_asan.so: $(SRCS) $(HDRS) Makefile
+	@mkdir -p $(BUILD_DIR)
+	$(CC) $(CSTD) -O1 -g $(WARN) -fPIC -shared -fsanitize=address,undefined -fno-sanitize-recover=all \
+	  -fno-omit-frame-pointer $(CPPFLAGS_ALL) -o $@ $(SRCS) -lm
+
+bench: $(BUILD_DIR)/enmpc_bench
+
+$(BUILD_DIR)/enmpc_bench: $(SRCS) $(HDRS) bench/enmpc_bench.c Makefile
+	@mkdir -p $(BUILD_DIR)
+	$(CC) $(CSTD) -O2 $(WARN) -D_POSIX_C_SOURCE=199309L $(CPPFLAGS_ALL) -o $@ $(SRCS) bench/enmpc_bench.c -lm
+
+# Float storage, double arithmetic (the evaluator computes in double everywhere).
+mcu: $(SRCS) $(HDRS) mcu/main.c Makefile
+	@command -v $(ARM_CC) >/dev/null || { echo "mcu: $(ARM_CC) not found (Debian: apt-get install gcc-arm-none-eabi)"; exit 1; }
+	@mkdir -p $(MCU_DIR)
+	@for f in $(SRCS); do \
+	  $(ARM_CC) $(CSTD) $(WARN) $(ARM_FLAGS) -Iinclude -Isrc -I$(GEN_DIR) -DENMPC_STORAGE_FLOAT \
+	    -c $$f -o $(MCU_DIR)/$$(basename $$f .c).o || exit 1; done
+	$(ARM_CC) $(CSTD) $(WARN) $(ARM_FLAGS) -Iinclude -I$(GEN_DIR) -DENMPC_STORAGE_FLOAT \
+	  -c mcu/main.c -o $(MCU_DIR)/main.o
+	$(ARM_CC) $(ARM_FLAGS) --specs=nosys.specs -Wl,--gc-sections -o $(MCU_DIR)/enmpc_mcu.elf \
+	  $(MCU_DIR)/*.o -lm
+	@echo "controller objects (law + evaluator; flash = text + data, RAM = data + bss):"
+	@ls $(MCU_DIR)/*.o | grep -v '/main\.o$$' | xargs $(ARM_SIZE) -t | tail -n 1
+	@echo "linked image (with newlib start-up, libm, soft double):"
+	@$(ARM_SIZE) $(MCU_DIR)/enmpc_mcu.elf | tail -n 1
+
+cppcheck:
+	cppcheck --quiet --std=c99 --enable=warning,style,performance,portability,unusedFunction \
+	  --error-exitcode=1 --inline-suppr --suppressions-list=cppcheck.supp \
+	  -Iinclude -Isrc -I$(GEN_DIR) -DENMPC_STORAGE_DOUBLE src $(GEN_DIR)/enmpc_law_data.c bench mcu
+
+clean:
+	rm -rf $(BUILD_DIR)
