@@ -47,14 +47,21 @@ tyre:
 references:
   # (15): ax,ref = 0 in the sine with dwell (seed 3.1.2), so Fx,ref = 0.
   ax_ref_mps2: 0.0
-  # Kus of (17), rad of road-wheel angle per g of lateral acceleration.
-  understeer_gradient_rad: 0.04
-  # (18): maximum lateral acceleration in nominal friction conditions.
-  ay_max_mps2: 8.5
-  # (19): Cm * Ck = 1 keeps the slope of the linear reference at the origin;
-  # Cm = 1 saturates the reference at psidot_max.
-  cm: 1.0
-  ck: 1.0
+  # Kus of (17), rad of road-wheel angle per g of lateral acceleration. The seed asks for a
+  # reference "similar to the yaw rate of the passive vehicle in nominal conditions": the
+  # passive SUV's steady-state yaw-rate gain at 80 km/h (plant, SWA 10-45 deg, 1.2-5.3 m/s^2)
+  # gives Kus = 0.025-0.027 rad/g (1.5 deg/g); 0.027 is its linear-range value.
+  understeer_gradient_rad: 0.027
+  # (18): maximum lateral acceleration in nominal (dry) friction: the passive SUV reaches
+  # 8.5 m/s^2 in steady state at SWA 90 deg and peaks near 0.92 g in transients.
+  ay_max_mps2: 9.0
+  # (19): Ck = 1 / Cm keeps the slope of the linear reference at the origin (Cm * Ck = 1).
+  # The arctan approaches its limit slowly (at psidot_lin = psidot_max it gives only 0.64 of
+  # it), so Cm = 1 would put the reference 30 % below the passive car's yaw rate at 0.85 g
+  # and the controller would brake a car that is merely cornering hard. Cm = 1.6 keeps the
+  # reference within 4 % of the passive steady state up to 0.5 g and within 16 % at 0.67 g.
+  cm: 1.6
+  ck: 0.625
   # Gains of Mz,ref (16).
   k_e: 1.0
   k_alpha_r: 3.0

@@ -36,10 +36,15 @@ neglected, as the seed says). Lateral forces: (9) with Ds = mu * Fz and constant
 Bs, Cs per axle; combined slip by the linear friction envelope (10) with
 Dl = mu_lp * Fz (11). Slip angles (12)-(13) neglect the track width.
 
-One guard goes beyond the seed: the load used in (9)-(11) is ``max(Fz, fz_min_n)``,
-so that Dl never reaches zero (which would make (10) singular) at states far outside
-the model's range of validity (e.g. at the corners of the explicit synthesis box).
-Within the sine-with-dwell envelope no wheel load gets near that floor.
+One guard goes beyond the seed: the load used in (9)-(11) is the smooth floor
+
+    Fz_eff = (Fz + Fz_min + sqrt((Fz - Fz_min)^2 + w^2)) / 2,   w = Fz_min,
+
+so that Dl never reaches zero (which would make (10) singular) when a wheel lifts in
+the prediction (inner rear wheel beyond ~0.9 g with this SUV's high rear roll centre).
+It is smooth because IPOPT and the Taylor expansions of the explicit synthesis need
+derivatives everywhere (a hard max() made IPOPT cycle on its kink). It changes loads
+above 1 kN by less than 0.5 % and the static loads by under 2 N.
 """
 
 from __future__ import annotations
@@ -86,11 +91,21 @@ def load_transfer_coefficients(cfg: ControllerConfig) -> tuple[float, float]:
     return c_yf, c_yr
 
 
+def load_floor(fz: Any, fz_min: float) -> Any:
+    """Smooth max(Fz, Fz_min) with rounding width Fz_min (see the module docstring)."""
+    return 0.5 * (fz + fz_min + ca.sqrt((fz - fz_min) ** 2 + fz_min**2))
+
+
+def peak_longitudinal_forces(x: Any, p: Any, cfg: ControllerConfig) -> tuple[Any, Any, Any, Any]:
+    """Dl (11) per wheel at state x: the largest braking force the tyre can transmit."""
+    return tyre_state(x, [0.0, 0.0, 0.0, 0.0], p, cfg).dl
+
+
 @dataclass(frozen=True)
 class TyreState:
     """Intermediate quantities of (3)-(13) per wheel, FL, FR, RL, RR (floats or CasADi symbols)."""
 
-    fz: tuple[Any, Any, Any, Any]  # vertical loads (5)-(8), N (before the fz_min guard)
+    fz: tuple[Any, Any, Any, Any]  # vertical loads (5)-(8), N (before the load floor)
     alpha: tuple[Any, Any, Any, Any]  # slip angles (12)-(13), rad
     fs0: tuple[Any, Any, Any, Any]  # pure lateral force (9), N
     dl: tuple[Any, Any, Any, Any]  # longitudinal peak force (11), N
@@ -118,7 +133,7 @@ def tyre_state(x: Any, u: Any, p: Any, cfg: ControllerConfig) -> TyreState:
     bs = (tyre.bs_front, tyre.bs_front, tyre.bs_rear, tyre.bs_rear)
     cs = (tyre.cs_front, tyre.cs_front, tyre.cs_rear, tyre.cs_rear)
     cls = (tyre.cls_front, tyre.cls_front, tyre.cls_rear, tyre.cls_rear)
-    fz_eff = [ca.fmax(fz_i, tyre.fz_min_n) for fz_i in fz]
+    fz_eff = [load_floor(fz_i, tyre.fz_min_n) for fz_i in fz]
     fs0 = tuple(
         tyre.mu_lateral * fz_eff[i] * ca.sin(cs[i] * ca.atan(bs[i] * alpha[i]))  # (9), Ds = mu Fz
         for i in range(4)

@@ -29,7 +29,12 @@ Constraints G (lbg <= g <= ubg; equalities have lbg == ubg == 0):
   ``e_i - e_max - N_e,i <= 0``, ``-e_i - e_max - N_e,i <= 0``,
   ``alpha_i - alpha_max - N_alpha,i <= 0``, ``-alpha_i - alpha_max - N_alpha,i <= 0``,
   with e_i = psidot_ref(v, delta) - psidot_i (v and delta constant over the horizon)
-  and alpha_i = -beta_i + psidot_i lR / v (13).
+  and alpha_i = -beta_i + psidot_i lR / v (13);
+- for every force block j = 0..Nc-1, four tyre-capacity rows ``-Fl_ij - Dl_ij(x_j) <= 0``
+  with Dl (11) at the state where the block starts (x(t_k), fixed by x_p, for Nc = 1).
+  Not in the seed: a friction brake cannot make the tyre transmit more than its peak
+  longitudinal force (a larger request only locks the wheel), and beyond -Dl the linear
+  envelope (10) would let a braked wheel's lateral force shrink past zero and reverse.
 
 Simple bounds on z: forces in [F_min_axle, 0] with F_min the force at p_max
 (friction brakes only, Section 3.1.3), slacks >= 0, states free.
@@ -192,6 +197,13 @@ class Ocp:
             )
             lbg += [-INF] * 4
             ubg += [0.0] * 4
+        for j in range(ocp.nc_steps):
+            x_j = x0 if j == 0 else z[idx.x_step(j)]
+            dl = model.peak_longitudinal_forces(x_j, p, cfg)
+            u = z[idx.u_step(j)]
+            g.append(ca.vertcat(*[-u[w_i] - dl[w_i] for w_i in range(NU)]))
+            lbg += [-INF] * NU
+            ubg += [0.0] * NU
         return cost, ca.vertcat(*g), lbg, ubg
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -220,6 +232,8 @@ class Ocp:
             "ipopt.mu_init": ip.mu_init,
             # V is an integral over Np * ts: per unit time it is O(1) for O(1) scaled terms.
             "ipopt.obj_scaling_factor": 1.0 / (self.cfg.ocp.ts_s * self.cfg.ocp.np_steps),
+            # Bounds exactly as stated: no brake force above 0 N or beyond the force at p_max.
+            "ipopt.bound_relax_factor": 0.0,
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "print_time": False,

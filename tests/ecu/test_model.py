@@ -34,7 +34,8 @@ def hand_rhs(x: list[float], u: list[float], p: list[float]) -> tuple[float, flo
     a_f = delta - beta - r * lf / v  # (12)
     a_r = -beta + r * lr / v  # (13)
     alpha = [a_f, a_f, a_r, a_r]
-    fz_eff = [max(f, 200.0) for f in fz]  # fz_min_n guard (active at the third point's inner rear wheel)
+    # smooth load floor with Fz_min = w = 200 N (matters at the third point's inner rear wheel)
+    fz_eff = [0.5 * (f + 200.0 + math.sqrt((f - 200.0) ** 2 + 200.0**2)) for f in fz]
     fs0 = [mu * fz_eff[i] * math.sin(cs[i] * math.atan(bs[i] * alpha[i])) for i in range(4)]  # (9)
     dl = [mul * fz_eff[i] for i in range(4)]  # (11)
     fs = [fs0[i] * (1.0 + cls[i] * fl[i] / dl[i]) for i in range(4)]  # (10)
@@ -104,8 +105,14 @@ def test_known_physical_values():
     dx = model.f([0.0, 0.0], [0, -3000.0, 0, -1500.0], [22.2, 0.0], CFG)
     assert dx[1] == pytest.approx(-(3000.0 + 1500.0) * 0.81 / 3382.0, rel=1e-12)
     # Braking reduces the lateral force by (10): Fl = -Dl with Cls = 0.5 halves it.
-    ts = model.tyre_state([0.0, 0.0], [-5659.0, 0, 0, 0], [22.2, 0.03], CFG)
-    assert ts.fs[0] == pytest.approx(0.5 * ts.fs[1], rel=1e-3)
+    ts = model.tyre_state([0.0, 0.0], [-ts_dl(), 0, 0, 0], [22.2, 0.03], CFG)
+    assert ts.fs[0] == pytest.approx(0.5 * ts.fs[1], rel=1e-12)
+    # The load floor changes the static loads by less than 2 N.
+    assert ts.dl[0] == pytest.approx(5658.8, abs=2.0)
+
+
+def ts_dl() -> float:
+    return model.tyre_state([0.0, 0.0], [0, 0, 0, 0], [22.2, 0.03], CFG).dl[0]
 
 
 def test_symbolic_and_numeric_agree():

@@ -23,15 +23,15 @@ def test_fx_ref_is_zero_for_the_sine_with_dwell():
 
 @pytest.mark.parametrize(("v", "delta"), [(22.2, 0.05), (15.0, -0.12), (8.0, 0.3)])
 def test_yaw_rate_references(v, delta):
-    # (17) with Kus = 0.04 rad/g, L = 2.67 m; (18) with ay,max = 8.5; (19) with Cm = Ck = 1.
-    lin = v / (2.67 + 0.04 * v**2 / 9.81) * delta
-    pmax = 8.5 / v
-    want = 1.0 * pmax * 2.0 / math.pi * math.atan(1.0 * lin / pmax * math.pi / 2.0)
+    # (17) with Kus = 0.027 rad/g, L = 2.67 m; (18) with ay,max = 9.0; (19) with Cm = 1.6, Ck = 0.625.
+    lin = v / (2.67 + 0.027 * v**2 / 9.81) * delta
+    pmax = 9.0 / v
+    want = 1.6 * pmax * 2.0 / math.pi * math.atan(0.625 * lin / pmax * math.pi / 2.0)
     assert ref.psidot_lin(v, delta, CFG) == pytest.approx(lin, rel=1e-14)
     assert ref.psidot_max(v, CFG) == pytest.approx(pmax, rel=1e-14)
     assert ref.psidot_ref(v, delta, CFG) == pytest.approx(want, rel=1e-14)
-    # The blend never exceeds the physical limit and keeps the sign of the steering.
-    assert abs(ref.psidot_ref(v, delta, CFG)) < pmax
+    # The blend never exceeds Cm * psidot_max and keeps the sign of the steering.
+    assert abs(ref.psidot_ref(v, delta, CFG)) < 1.6 * pmax
     assert math.copysign(1.0, ref.psidot_ref(v, delta, CFG)) == math.copysign(1.0, delta)
 
 
