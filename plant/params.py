@@ -122,16 +122,6 @@ class TyreParams:
         fz0 = self.fz_nominal_n
         return self.pky1 * fz0 * math.sin(2.0 * math.atan(fz_n / (self.pky2 * fz0)))
 
-    def peak_friction_lat(self, fz_n: float, road_friction_scale: float = 1.0) -> float:
-        """Peak lateral friction coefficient D_y / Fz at load ``fz_n``."""
-        dfz = (fz_n - self.fz_nominal_n) / self.fz_nominal_n
-        return (self.pdy1 + self.pdy2 * dfz) * road_friction_scale
-
-    def peak_friction_long(self, fz_n: float, road_friction_scale: float = 1.0) -> float:
-        """Peak longitudinal friction coefficient D_x / Fz at load ``fz_n``."""
-        dfz = (fz_n - self.fz_nominal_n) / self.fz_nominal_n
-        return (self.pdx1 + self.pdx2 * dfz) * road_friction_scale
-
 
 @dataclass(frozen=True)
 class BrakeParams:

@@ -249,7 +249,7 @@ def _advance(x, p_act, delay_buf, delay_idx, n_steps, swa, p_req, p, aux):
     k3 = np.empty(NX)
     k4 = np.empty(NX)
     xs = np.empty(NX)
-    zero_dirs = np.ones(4)
+    free_dirs = np.ones(4)  # for evaluations that only need forces, not wheel accelerations
     for _ in range(n_steps):
         # hydraulic unit: delay -> saturation -> first-order lag -> rate limits
         for i in range(4):
@@ -279,7 +279,7 @@ def _advance(x, p_act, delay_buf, delay_idx, n_steps, swa, p_req, p, aux):
                 dirs[i] = 0.0
                 need_forces = True
         if need_forces:
-            _rhs(x, swa, p_mid, zero_dirs, p, k1, aux)
+            _rhs(x, swa, p_mid, free_dirs, p, k1, aux)
             for i in range(4):
                 if x[SOM + i] == 0.0:
                     kb = p[P_KBF] if i < 2 else p[P_KBR]
@@ -309,7 +309,7 @@ def _advance(x, p_act, delay_buf, delay_idx, n_steps, swa, p_req, p, aux):
             if dirs[i] != 0.0 and x[SOM + i] * dirs[i] <= 0.0:
                 x[SOM + i] = 0.0
 
-    _rhs(x, swa, p_act, zero_dirs, p, k1, aux)
+    _rhs(x, swa, p_act, free_dirs, p, k1, aux)
 
 
 class Plant:
@@ -340,11 +340,6 @@ class Plant:
     def t_s(self) -> float:
         """Simulated time since the last reset (s), an exact multiple of dt."""
         return self._steps * self._dt
-
-    @property
-    def state(self) -> np.ndarray:
-        """A copy of the integrator state (layout in the module docstring)."""
-        return self._x.copy()
 
     def reset(self, v0_mps: float = 0.0) -> Measurement:
         """Straight-line coasting at ``v0_mps``, wheels rolling freely, brakes released."""
