@@ -78,7 +78,6 @@ def plot_run(path: Path, name: str, outputs: list[SeriesOutput]) -> None:
     (ax_swa, ax_yaw), (ax_beta, ax_ar), (ax_p, ax_v) = axes
     bounds = outputs[0].summary.get("bounds", {})
     ar_max = bounds.get("alpha_r_max_deg")
-    overlay = len(outputs) > 1
     title = []
     for k, out in enumerate(outputs):
         run = out.run(name)
@@ -100,8 +99,9 @@ def plot_run(path: Path, name: str, outputs: list[SeriesOutput]) -> None:
         ax_beta.plot(t, np.degrees(ts.beta_rad), color=c, label=lbl)
         ax_ar.plot(t, np.degrees(ts.alpha_r_rad), color=c, label=lbl)
         for i, w in enumerate(WHEELS):
-            wc = WHEEL_COLOURS[i] if not overlay else c
-            ax_p.plot(t, ts.p_act_bar[:, i], color=wc, lw=1.2, label=None if overlay else w)
+            # the first output keeps one colour per wheel; overlaid outputs use their own colour
+            wc = WHEEL_COLOURS[i] if k == 0 else c
+            ax_p.plot(t, ts.p_act_bar[:, i], color=wc, lw=1.2, label=w if k == 0 else None)
             ax_p.plot(t, ts.p_req_bar[:, i], color=wc, lw=0.8, ls="--")
         ax_v.plot(t, 3.6 * ts.vx_mps, color=c, label=lbl)
         j1, j2 = _nan_or(run["J1_pct"]), _nan_or(run["J2_pct"])

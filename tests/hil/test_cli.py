@@ -1,0 +1,138 @@
+"""``brakehil sim`` and ``brakehil series`` end to end through the CLI entry point, and misuse."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+
+import pytest
+
+from hil.cli import main
+
+SUMMARY_KEYS = {"controller", "bus", "mode", "A_deg", "pass", "runs", "sis"}
+RUN_KEYS = {
+    "name",
+    "direction",
+    "amplitude_A",
+    "amplitude_deg",
+    "J1_pct",
+    "J2_pct",
+    "yaw_rate_peak_dps",
+    "lateral_displacement_m",
+    "responsiveness_required",
+    "pass",
+    "max_abs_beta_deg",
+    "max_abs_alpha_r_deg",
+    "final_speed_kph",
+    "timeseries",
+}
+CSV_COLUMNS = {
+    "t_s",
+    "swa_deg",
+    "yaw_rate_dps",
+    "ay_mps2",
+    "vx_kph",
+    "beta_deg",
+    "alpha_r_deg",
+    "x_m",
+    "y_m",
+    "p_req_fl_bar",
+    "p_req_fr_bar",
+    "p_req_rl_bar",
+    "p_req_rr_bar",
+    "p_act_fl_bar",
+    "p_act_fr_bar",
+    "p_act_rl_bar",
+    "p_act_rr_bar",
+    "yaw_rate_ref_dps",
+}
+
+
+def test_sim_passive_end_to_end(tmp_path, capsys):
+    out = tmp_path / "sim"
+    assert (
+        main(
+            [
+                "sim",
+                "--controller",
+                "passive",
+                "--bus",
+                "none",
+                "--amplitude",
+                "4.0A",
+                "--direction",
+                "left",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    printed = capsys.readouterr().out
+    assert "left_4.0A" in printed and f"report: {out / 'report.html'}" in printed
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= summary.keys()
+    assert summary["controller"] == "passive" and summary["bus"] == "none" and summary["mode"] == "lockstep"
+    assert summary["A_source"] == "sis" and 18.0 <= summary["A_deg"] <= 34.0
+    assert len(summary["sis"]["runs"]) == 6
+    (run,) = summary["runs"]
+    assert RUN_KEYS <= run.keys()
+    assert run["name"] == "left_4.0A" and run["direction"] == "left" and run["amplitude_A"] == 4.0
+    assert run["amplitude_deg"] == pytest.approx(4.0 * summary["A_deg"])
+    assert run["timeseries"] == "runs/left_4.0A.csv"
+    assert run["J1_pct"] > 35.0 and run["pass"] is False  # the passive SUV loses yaw stability at 4A
+
+    with (out / run["timeseries"]).open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert CSV_COLUMNS <= rows[0].keys()
+    t = [float(r["t_s"]) for r in rows]
+    assert max(b - a for a, b in itertools.pairwise(t)) <= 0.01 + 1e-9  # >= 100 Hz
+    assert all(r["yaw_rate_ref_dps"] == "nan" for r in rows)  # passive: no reference
+
+    for png in ("left_4.0A.png", "series.png", "sis.png"):
+        data = (out / "plots" / png).read_bytes()
+        assert data.startswith(b"\x89PNG") and len(data) > 10_000
+    page = (out / "report.html").read_text()
+    assert 'href="plots/left_4.0A.png"' in page and 'src="plots/series.png"' in page and "FAIL" in page
+
+
+def test_series_with_amplitudes_and_compare(tmp_path, capsys):
+    first, second = tmp_path / "a", tmp_path / "b"
+    common = ["--controller", "passive", "--a-deg", "24.6", "--direction", "right"]
+    assert main(["series", *common, "--amplitudes", "1.5A,88.0deg", "--out", str(first), "--no-report"]) == 0
+    assert not (first / "report.html").exists()
+    summary = json.loads((first / "summary.json").read_text())
+    assert [r["name"] for r in summary["runs"]] == ["right_1.5A", "right_3.6A"]
+    assert summary["runs"][1]["amplitude_deg"] == 88.0
+    assert (
+        main(["series", *common, "--amplitudes", "1.5A", "--out", str(second), "--compare", str(first)]) == 0
+    )
+    page = (second / "report.html").read_text()
+    assert "Compared with: passive" in page
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["sim", "--controller", "esp", "--amplitude", "4.0A"], "invalid choice: 'esp'"),
+        (["sim", "--amplitude", "four"], "amplitude 'four'"),
+        (["series", "--amplitudes", "1.5A,,x"], "amplitude 'x'"),
+        (["sim", "--amplitude", "4.0A", "--bus", "udp"], "--bus udp is not available yet"),
+        (["series", "--bus", "socketcan"], "--bus socketcan is not available yet"),
+        (["sim", "--amplitude", "4.0A", "--mode", "realtime"], "--mode realtime"),
+        (["sim", "--amplitude", "4.0A", "--a-deg", "-3"], "--a-deg"),
+        (["sim", "--amplitude", "4.0A", "--compare", "/nonexistent/dir"], "--compare"),
+        (["sim", "--amplitude", "4.0A", "--test-config", "/nonexistent.yaml"], "configuration error"),
+    ],
+)
+def test_misuse_is_a_usage_error(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--out", str(tmp_path / "x")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "x" / "summary.json").exists()
