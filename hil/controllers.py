@@ -58,8 +58,7 @@ def make_controller(name: str, *, config_path: Path | None = None) -> Controller
         try:
             return firmware.FirmwareController()
         except (firmware.FirmwareError, artifact.LawError, OSError) as exc:
-            raise ControllerUnavailable(f"controller 'explicit': the compiled law is not usable: {exc}") \
-                from None
+            raise ControllerUnavailable(f"controller 'explicit' is not usable: {exc}") from None
     raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}")
 
 

@@ -136,7 +136,7 @@ def execute(args: argparse.Namespace, *, directions: tuple[str, ...], amplitudes
     except LoopUnavailable as exc:
         raise UsageError(str(exc)) from None
     except controllers.ControllerUnavailable as exc:
-        raise UsageError(f"--controller {args.controller}: {exc}") from None
+        raise UsageError(str(exc)) from None
     summary = write_outputs(result, args.out)
     print(format_table(summary))
     print(f"summary: {args.out / 'summary.json'}  (series wall time {result.wall_s:.1f} s)")

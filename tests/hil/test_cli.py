@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import sys
 
 import pytest
 
@@ -136,3 +137,12 @@ def test_misuse_is_a_usage_error(tmp_path, capsys, argv, message):
     assert message in err
     assert "Traceback" not in err
     assert not (tmp_path / "x" / "summary.json").exists()
+
+
+def test_unbuilt_controller_is_a_usage_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ecu.firmware", None)  # as on a machine where the block is not built
+    with pytest.raises(SystemExit) as exc:
+        main(["sim", "--controller", "explicit", "--amplitude", "4.0A", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "controller 'explicit' is not available" in err and "Traceback" not in err
