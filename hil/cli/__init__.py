@@ -16,8 +16,12 @@ from hil.settings import ConfigError
 # Module names under hil.cli, in the order ``brakehil --help`` lists them.
 SUBCOMMANDS = [
     "bench",
+    "codegen",
     "series",
     "sim",
+    "ecu",
+    "plant",
+    "check",
 ]
 
 

@@ -1,0 +1,63 @@
+"""Settings of the ECU process (timing, frame supervision, degraded mode, estimator).
+
+Plain frozen dataclasses (``ecu`` never imports ``hil``); the harness loads
+:data:`DEFAULT_PATH` with ``hil.settings.load(NodeConfig, path)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+DEFAULT_PATH = Path(__file__).with_name("node.yaml")
+
+SIDESLIP_SOURCES = ("sensor", "estimator")
+
+
+def _m(unit: str, **bounds: float) -> dict[str, object]:
+    return {"unit": unit, **bounds}
+
+
+@dataclass(frozen=True)
+class SupervisionConfig:
+    """Timeouts and the degraded mode (the ECU's reaction to missing sensor frames)."""
+
+    timeout_cycles: int = field(metadata=_m("ECU cycles", ge=1, le=50))  # N: ticks without a valid frame
+    recovery_cycles: int = field(metadata=_m("ECU cycles", ge=1, le=500))  # M: valid ticks to leave degraded
+    ramp_down_bar_per_s: float = field(metadata=_m("bar/s", gt=0.0, le=1.0e4))  # degraded: release rate
+    p_max_bar: float = field(metadata=_m("bar", gt=0.0, le=250.0))  # request clamp (DBC range is 0..250)
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Speed from wheel speeds and the on-board sideslip estimator (ecu/estimator.py)."""
+
+    wheel_radius_m: float = field(metadata=_m("m", gt=0.15, le=0.7))  # the ECU's calibration
+    track_m: float = field(metadata=_m("m", gt=0.5, le=3.0))
+    lf_m: float = field(metadata=_m("m", gt=0.0, le=5.0))
+    lr_m: float = field(metadata=_m("m", gt=0.0, le=5.0))
+    mass_kg: float = field(metadata=_m("kg", gt=0.0))
+    steering_ratio: float = field(metadata=_m("-", gt=1.0))
+    cornering_stiffness_front_npr: float = field(metadata=_m("N/rad", gt=0.0))  # per axle
+    cornering_stiffness_rear_npr: float = field(metadata=_m("N/rad", gt=0.0))
+    mu: float = field(metadata=_m("-", gt=0.0, le=2.0))  # friction for the tyre-force saturation
+    blend_tau_linear_s: float = field(metadata=_m("s", gt=0.0, le=100.0))  # pull to the model, linear range
+    blend_tau_limit_s: float = field(metadata=_m("s", gt=0.0, le=100.0))  # ... near the friction limit
+    min_speed_mps: float = field(metadata=_m("m/s", gt=0.0, le=20.0))  # below: beta = 0
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """The ECU process."""
+
+    period_s: float = field(metadata=_m("s", gt=0.0, le=0.1))  # tick period (DBC: 20 ms)
+    realtime_phase_s: float = field(metadata=_m("s", ge=0.0, lt=0.01))  # tick offset after the sensor frames
+    sideslip_source: str  # "sensor" (VEH_Sideslip) or "estimator"
+    supervision: SupervisionConfig
+    estimator: EstimatorConfig
+
+    def __post_init__(self) -> None:
+        if self.sideslip_source not in SIDESLIP_SOURCES:
+            raise ValueError(
+                f"sideslip_source must be one of {SIDESLIP_SOURCES}, got {self.sideslip_source!r}"
+            )

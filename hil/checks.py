@@ -1,0 +1,530 @@
+"""Deadline and brake-pressure checks on a recorded CAN log (any run, any recorder).
+
+Input is the list of frames of a recording (python-can messages with their
+receive timestamps), e.g. the harness's ``bus.log`` or a ``candump -L vcan0``
+capture. The log is cut into runs at the HIL_Run START/STOP markers (a log
+without markers is one run). Per run:
+
+Deadlines (:class:`TimingResult`): the tick of each request is the ESC_Tick of
+the ESC_Status frame the ECU sends right after it; the tick's reference is the
+HIL_Clock frame of that tick (lockstep: the trigger; realtime: the bench's
+time reference, sent right after the tick's sensor frames). Latency = request
+minus clock frame; a tick is missed when it has no request or its latency
+exceeds the period. Period jitter (realtime only) = |request period - 20 ms|.
+Counter continuity: every step of every rolling counter must be +1.
+
+Brake pressure (:class:`PressureResult`): requests within [0, p_max]; the actual
+pressures' build-up and release rates within the hydraulic unit's limits; the
+actual pressure explained by the requests through a pure delay and a first-order
+lag (both identified from the log by a grid search over a model with the unit's
+rate limits) that match the configured values; no request while ESC_Active is
+0 and no pressure once the requests have been 0 long enough to release; full
+release at the end.
+
+Time axis for the pressure checks: sensor frame j of a message is at
+``j * cycle time`` (the plant sends one per period, in order), request k at
+``k * period`` (lockstep) or plus its measured latency (realtime).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import can
+import numpy as np
+
+from dbc.codec import Codec, FrameError, RejectKind
+
+WHEELS = ("FL", "FR", "RL", "RR")
+HIL_RUN_START = 1
+RUN_MODE_REALTIME = 1
+
+
+class LogError(ValueError):
+    """A recording that cannot be read; the message names the file, the line and the reason."""
+
+
+@dataclass(frozen=True)
+class CheckLimits:
+    """What the checks compare against (from the plant's EHB parameters and the ECU settings)."""
+
+    period_s: float  # ECU tick
+    p_max_bar: float  # ECU request clamp
+    build_rate_bar_per_s: float  # hydraulic unit limits
+    release_rate_bar_per_s: float
+    delay_s: float  # configured transport delay
+    tau_s: float  # configured first-order lag
+    p_max_unit_bar: float  # hydraulic unit saturation
+    delay_tol_s: float = 0.004
+    tau_tol_rel: float = 0.25
+    rate_tol_rel: float = 0.05
+    fit_rms_max_bar: float = 2.0
+    release_threshold_bar: float = 0.5
+    min_excitation_bar: float = 5.0
+
+    @classmethod
+    def from_configs(cls, plant_params, node_config) -> CheckLimits:
+        b = plant_params.brakes
+        return cls(
+            period_s=node_config.period_s,
+            p_max_bar=node_config.supervision.p_max_bar,
+            build_rate_bar_per_s=b.build_rate_bar_per_s,
+            release_rate_bar_per_s=b.release_rate_bar_per_s,
+            delay_s=b.transport_delay_s,
+            tau_s=b.time_constant_s,
+            p_max_unit_bar=b.p_max_bar,
+        )
+
+    @property
+    def settle_s(self) -> float:
+        """Time after the requests fall to 0 by which the calipers must be released."""
+        return self.delay_s + self.p_max_unit_bar / self.release_rate_bar_per_s + 5.0 * self.tau_s
+
+
+def _pct(values: list[float], q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
+
+
+@dataclass
+class TimingResult:
+    mode: str  # "lockstep", "realtime" or "unknown"
+    ticks: int
+    missed_deadlines: int
+    latency_ms_p50: float | None
+    latency_ms_p99: float | None
+    period_jitter_ms_p99: float | None  # realtime only
+    counter_breaks: dict[str, int]
+    latency_ms: list[float] = field(default_factory=list, repr=False)
+    period_ms: list[float] = field(default_factory=list, repr=False)
+    jitter_ms: list[float] = field(default_factory=list, repr=False)
+
+    @property
+    def passed(self) -> bool:
+        return self.missed_deadlines == 0 and not any(self.counter_breaks.values())
+
+    def summary(self) -> dict:
+        d = {k: v for k, v in asdict(self).items() if k not in ("latency_ms", "period_ms", "jitter_ms")}
+        return {**d, "pass": self.passed}
+
+
+@dataclass
+class PressureResult:
+    checks: dict[str, dict]  # name -> {"pass": bool | None (not applicable), ...figures}
+    delay_ms: float | None  # identified
+    tau_ms: float | None
+
+    @property
+    def passed(self) -> bool:
+        return all(c["pass"] is not False for c in self.checks.values())
+
+    def summary(self) -> dict:
+        return {
+            **self.checks,
+            "identified_delay_ms": self.delay_ms,
+            "identified_tau_ms": self.tau_ms,
+            "pass": self.passed,
+        }
+
+
+@dataclass
+class RunCheck:
+    run: int | None
+    frames: int
+    invalid_frames: dict[str, int]  # frames in the recording that fail the DBC/E2E checks
+    timing: TimingResult
+    pressure: PressureResult
+
+    @property
+    def passed(self) -> bool:
+        return self.timing.passed and self.pressure.passed and not any(self.invalid_frames.values())
+
+    def to_json(self) -> str:
+        return json.dumps(
+            {
+                "run": self.run,
+                "frames": self.frames,
+                "invalid_frames": self.invalid_frames,
+                "timing": self.timing.summary(),
+                "pressure_checks": self.pressure.summary(),
+                "pass": self.passed,
+            }
+        )
+
+
+# -- reading -------------------------------------------------------------------------------
+def read_log(path: Path) -> list[can.Message]:
+    """Frames of a candump ``-L`` log (own parser: a bad line is a :class:`LogError` with its number);
+    ``.asc``/``.blf`` through python-can's readers."""
+    path = Path(path)
+    if path.suffix.lower() in (".asc", ".blf"):
+        try:
+            return list(can.LogReader(str(path)))
+        except Exception as exc:  # the readers raise many types on corrupt input
+            raise LogError(f"{path}: cannot read {path.suffix} log: {exc}") from None
+    try:
+        lines = path.read_text(encoding="ascii", errors="strict").splitlines()
+    except OSError as exc:
+        raise LogError(f"{path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise LogError(f"{path}: not a text candump log (byte {exc.start} is not ASCII)") from None
+    frames = []
+    for no, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        frames.append(_parse_candump_line(line, path, no))
+    return frames
+
+
+def _parse_candump_line(line: str, path: Path, no: int) -> can.Message:
+    def bad(reason: str) -> LogError:
+        return LogError(f"{path}: line {no}: {reason}: {line.strip()[:80]!r}")
+
+    parts = line.split()
+    if len(parts) < 3 or not (parts[0].startswith("(") and parts[0].endswith(")")):
+        raise bad("expected '(TIMESTAMP) INTERFACE ID#DATA'")
+    try:
+        ts = float(parts[0][1:-1])
+    except ValueError:
+        raise bad("timestamp is not a number") from None
+    ident, sep, data = parts[2].partition("#")
+    if not sep:
+        raise bad("no '#' between identifier and data")
+    if data.startswith("#") or data.upper().startswith("R"):
+        raise bad("CAN FD and remote frames are not part of the brakehil DBC")
+    if len(ident) not in (3, 8):
+        raise bad("identifier must have 3 (standard) or 8 (extended) hex digits")
+    try:
+        fid = int(ident, 16)
+        payload = bytes.fromhex(data)
+    except ValueError:
+        raise bad("identifier or data is not hexadecimal") from None
+    if len(payload) > 8:
+        raise bad(f"{len(payload)} data bytes (classic CAN carries at most 8)")
+    return can.Message(
+        timestamp=ts, arbitration_id=fid, data=payload, is_extended_id=len(ident) == 8, channel=parts[1]
+    )
+
+
+def split_runs(
+    frames: list[can.Message], codec: Codec
+) -> list[tuple[int | None, str | None, list[can.Message]]]:
+    """Cut at HIL_Run markers: (run index, mode, frames of the run); no markers -> one run."""
+    run_id = codec.message("HIL_Run").frame_id
+    runs: list[tuple[int | None, str | None, list[can.Message]]] = []
+    current: list[can.Message] | None = None
+    for f in frames:
+        if f.arbitration_id == run_id and not f.is_extended_id:
+            try:
+                d = codec.decode(f)
+            except FrameError:
+                continue
+            if d.signals["HIL_Run_State"] == HIL_RUN_START:
+                mode = "realtime" if d.signals["HIL_Run_Mode"] == RUN_MODE_REALTIME else "lockstep"
+                current = []
+                runs.append((int(d.signals["HIL_Run_Index"]), mode, current))
+            else:
+                current = None
+            continue
+        if current is not None:
+            current.append(f)
+    if not runs:
+        return [(None, None, list(frames))]
+    return runs
+
+
+# -- checks --------------------------------------------------------------------------------
+def check_run(
+    frames: list[can.Message],
+    limits: CheckLimits,
+    codec: Codec,
+    *,
+    run: int | None = None,
+    mode: str | None = None,
+) -> RunCheck:
+    invalid = {k.value: 0 for k in RejectKind}
+    decoded = []
+    for f in frames:
+        try:
+            decoded.append(codec.decode(f))
+        except FrameError as exc:
+            invalid[exc.kind.value] += 1
+    timing, req_times = _timing(decoded, limits, codec, mode)
+    pressure = _pressure(decoded, limits, codec, timing.mode, req_times)
+    return RunCheck(run=run, frames=len(frames), invalid_frames=invalid, timing=timing, pressure=pressure)
+
+
+def check_log(path: Path, limits: CheckLimits, codec: Codec | None = None) -> list[RunCheck]:
+    codec = codec or Codec()
+    return [check_run(fr, limits, codec, run=r, mode=m) for r, m, fr in split_runs(read_log(path), codec)]
+
+
+def _timing(decoded, limits: CheckLimits, codec: Codec, mode: str | None):
+    clocks: dict[int, float] = {}
+    req_of_tick: dict[int, float] = {}
+    counters: dict[str, int | None] = {}
+    breaks: dict[str, int] = {}
+    last_req: float | None = None
+    for d in decoded:
+        if d.counter is not None:
+            prev = counters.get(d.name)
+            if prev is not None and (d.counter - prev) % 16 != 1:
+                breaks[d.name] = breaks.get(d.name, 0) + 1
+            breaks.setdefault(d.name, 0)
+            counters[d.name] = d.counter
+        if d.name == "HIL_Clock":
+            clocks.setdefault(int(d.signals["HIL_Clock_Tick"]), d.timestamp)
+        elif d.name == "ESC_BrakeRequest":
+            last_req = d.timestamp
+        elif d.name == "ESC_Status" and last_req is not None:
+            req_of_tick.setdefault(int(d.signals["ESC_Tick"]), last_req)
+            last_req = None
+    if mode is None:
+        if clocks:
+            ks = sorted(clocks)
+            periods = np.diff([clocks[k] for k in ks])
+            mode = (
+                "realtime"
+                if periods.size and abs(np.median(periods) - limits.period_s) < 2e-3
+                else "lockstep"
+            )
+        else:
+            mode = "realtime" if req_of_tick else "unknown"
+    period_ms = limits.period_s * 1e3
+    latency: list[float] = []
+    missed = 0
+    if clocks:
+        for k, tc in sorted(clocks.items()):
+            tr = req_of_tick.get(k)
+            if tr is None:
+                missed += 1
+                continue
+            lat = (tr - tc) * 1e3
+            latency.append(lat)
+            missed += lat > period_ms
+        ticks = len(clocks)
+    else:
+        ks = sorted(req_of_tick)
+        ticks = (ks[-1] - ks[0] + 1) if ks else 0
+        missed = ticks - len(ks)
+    periods: list[float] = []
+    if mode == "realtime":
+        ks = sorted(req_of_tick)
+        periods = [
+            (req_of_tick[b] - req_of_tick[a]) * 1e3 for a, b in itertools.pairwise(ks) if b == a + 1
+        ]
+    jitter = [abs(p - period_ms) for p in periods]
+    t_req = {
+        k: k * limits.period_s + ((req_of_tick[k] - clocks[k]) if mode == "realtime" and k in clocks else 0.0)
+        for k in req_of_tick
+    }
+    result = TimingResult(
+        mode=mode,
+        ticks=ticks,
+        missed_deadlines=int(missed),
+        latency_ms_p50=_pct(latency, 50),
+        latency_ms_p99=_pct(latency, 99),
+        period_jitter_ms_p99=_pct(jitter, 99) if mode == "realtime" else None,
+        counter_breaks=breaks,
+        latency_ms=latency,
+        period_ms=periods,
+        jitter_ms=jitter,
+    )
+    return result, t_req
+
+
+def _pressure(
+    decoded, limits: CheckLimits, codec: Codec, mode: str, t_req: dict[int, float]
+) -> PressureResult:
+    cycle = (codec.message("VEH_BrakePressure").cycle_time or 10) * 1e-3
+    p_act = np.array(
+        [[d.signals[f"VEH_P_{w}"] for w in WHEELS] for d in decoded if d.name == "VEH_BrakePressure"],
+        dtype=float,
+    ).reshape(-1, 4)
+    reqs: list[tuple[float, tuple]] = []
+    active_pairs: list[tuple[bool, tuple]] = []
+    last_p: tuple | None = None
+    for d in decoded:
+        if d.name == "ESC_BrakeRequest":
+            last_p = tuple(d.signals[f"ESC_P_Req_{w}"] for w in WHEELS)
+        elif d.name == "ESC_Status" and last_p is not None:
+            k = int(d.signals["ESC_Tick"])
+            if k in t_req:
+                reqs.append((t_req[k], last_p))
+            active_pairs.append((bool(d.signals["ESC_Active"]), last_p))
+            last_p = None
+    reqs.sort()
+    checks: dict[str, dict] = {}
+    all_req = np.array([p for _, p in reqs], dtype=float).reshape(-1, 4)
+    lo = float(all_req.min()) if all_req.size else 0.0
+    hi = float(all_req.max()) if all_req.size else 0.0
+    checks["requests_in_range"] = {
+        "pass": bool(lo >= 0.0 and hi <= limits.p_max_bar + 1e-6),
+        "min_bar": lo,
+        "max_bar": hi,
+        "limit_bar": limits.p_max_bar,
+    }
+    inconsistent = sum(1 for act, p in active_pairs if act != any(v > 0.0 for v in p))
+    # rates of the actual pressures (one quantum of 0.1 bar per sample allowed on top)
+    if p_act.shape[0] >= 2:
+        dp = np.diff(p_act, axis=0) / cycle
+        build, release = float(dp.max()), float(-dp.min())
+    else:
+        build = release = 0.0
+    q = 0.1 / cycle
+    build_lim = limits.build_rate_bar_per_s * (1 + limits.rate_tol_rel) + q
+    rel_lim = limits.release_rate_bar_per_s * (1 + limits.rate_tol_rel) + q
+    checks["build_rate"] = {"pass": build <= build_lim, "max_bar_per_s": build, "limit_bar_per_s": build_lim}
+    checks["release_rate"] = {
+        "pass": release <= rel_lim,
+        "max_bar_per_s": release,
+        "limit_bar_per_s": rel_lim,
+    }
+    # requests as a zero-order hold on the sensor time axis
+    t_act = np.arange(p_act.shape[0]) * cycle
+    req_at = _hold(reqs, t_act)
+    # no pressure while inactive: requests all 0 for longer than the release time
+    zero_since = _zero_since(reqs, t_act)
+    settled = (t_act - zero_since) >= limits.settle_s
+    residual = p_act[settled].max() if settled.any() else 0.0
+    checks["no_pressure_while_inactive"] = {
+        "pass": bool(inconsistent == 0 and residual <= limits.release_threshold_bar),
+        "status_request_mismatches": inconsistent,
+        "max_settled_pressure_bar": float(residual),
+        "settle_s": limits.settle_s,
+    }
+    end_req = float(max(reqs[-1][1])) if reqs else 0.0
+    end_act = float(p_act[-1].max()) if p_act.size else 0.0
+    checks["release_at_end"] = {
+        "pass": bool(end_req == 0.0 and end_act <= limits.release_threshold_bar),
+        "last_request_bar": end_req,
+        "last_actual_bar": end_act,
+    }
+    delay_ms = tau_ms = None
+    if hi >= limits.min_excitation_bar and p_act.shape[0] > 10:
+        d, tau, rms = identify_delay_lag(t_act, req_at, p_act, limits, reqs)
+        delay_ms, tau_ms = d * 1e3, tau * 1e3
+        ok = (
+            abs(d - limits.delay_s) <= limits.delay_tol_s + (1e-3 if mode == "realtime" else 0.0)
+            and abs(tau - limits.tau_s) <= limits.tau_tol_rel * limits.tau_s
+            and rms <= limits.fit_rms_max_bar
+        )
+        checks["delay_and_lag"] = {
+            "pass": bool(ok),
+            "delay_ms": delay_ms,
+            "tau_ms": tau_ms,
+            "rms_bar": rms,
+            "configured_delay_ms": limits.delay_s * 1e3,
+            "configured_tau_ms": limits.tau_s * 1e3,
+        }
+    else:
+        checks["delay_and_lag"] = {"pass": None, "reason": "no pressure request to identify from"}
+    return PressureResult(checks=checks, delay_ms=delay_ms, tau_ms=tau_ms)
+
+
+def _hold(reqs: list[tuple[float, tuple]], t: np.ndarray) -> np.ndarray:
+    out = np.zeros((t.size, 4))
+    if not reqs:
+        return out
+    times = np.array([r[0] for r in reqs])
+    vals = np.array([r[1] for r in reqs], dtype=float)
+    idx = np.searchsorted(times, t + 1e-9, side="right") - 1
+    ok = idx >= 0
+    out[ok] = vals[idx[ok]]
+    return out
+
+
+def _zero_since(reqs: list[tuple[float, tuple]], t: np.ndarray) -> np.ndarray:
+    """For each time, since when every request has been 0 (inf while a request is > 0)."""
+    since = np.full(t.size, np.inf)
+    start = 0.0
+    events = []  # (time, all_zero)
+    for tr, p in reqs:
+        events.append((tr, max(p) == 0.0))
+    j, state, start = 0, True, -np.inf
+    for i, ti in enumerate(t):
+        while j < len(events) and events[j][0] <= ti + 1e-9:
+            zero = events[j][1]
+            if zero and not state:
+                start = events[j][0]
+            state = zero
+            j += 1
+        since[i] = start if state else np.inf
+    return since
+
+
+def identify_delay_lag(
+    t_act: np.ndarray,
+    req_at: np.ndarray,
+    p_act: np.ndarray,
+    limits: CheckLimits,
+    reqs: list[tuple[float, tuple]],
+) -> tuple[float, float, float]:
+    """Grid search for the pure delay and the first-order time constant that explain the log.
+
+    The model is the hydraulic unit's structure (delay -> saturation -> lag -> rate limits) on a
+    1 ms grid, driven by the requests as held between their times; every (delay, tau) pair is
+    simulated at once (numpy over the grid) and the one with the least RMS error is returned.
+    """
+    dt = 1e-3
+    delays = np.arange(0.0, 0.041, 0.001)
+    taus = np.arange(0.010, 0.2001, 0.005)
+    dd, tt = np.meshgrid(delays, taus, indexing="ij")
+    dd, tt = dd.ravel(), tt.ravel()
+    n_fine = round(t_act[-1] / dt) + 1
+    t_fine = np.arange(n_fine) * dt
+    req_fine = _hold(reqs, t_fine)
+    lag = 1.0 - np.exp(-dt / tt)[:, None]
+    up, down = limits.build_rate_bar_per_s * dt, limits.release_rate_bar_per_s * dt
+    shift = np.round(dd / dt).astype(int)
+    p = np.zeros((dd.size, 4))
+    sample_every = round((t_act[1] - t_act[0]) / dt)
+    err = np.zeros(dd.size)
+    n_samples = 0
+    for i in range(n_fine):
+        if i % sample_every == 0:
+            s = i // sample_every
+            if s < p_act.shape[0]:
+                err += ((p - p_act[s]) ** 2).sum(axis=1)
+                n_samples += 4
+        src = i - shift
+        cmd = np.where((src >= 0)[:, None], req_fine[np.clip(src, 0, n_fine - 1)], 0.0)
+        cmd = np.clip(cmd, 0.0, limits.p_max_unit_bar)
+        step = np.clip((cmd - p) * lag, -down, up)
+        p = np.clip(p + step, 0.0, limits.p_max_unit_bar)
+    rms = np.sqrt(err / max(n_samples, 1))
+    best = int(np.argmin(rms))
+    return float(dd[best]), float(tt[best]), float(rms[best])
+
+
+# -- aggregation over a series -------------------------------------------------------------
+def summarize(checks: list[RunCheck]) -> dict:
+    """``summary.json``'s "timing" and "pressure_checks" over every run."""
+    lat = [v for c in checks for v in c.timing.latency_ms]
+    jit = [v for c in checks for v in c.timing.jitter_ms]
+    timing = {
+        "ticks": sum(c.timing.ticks for c in checks),
+        "missed_deadlines": sum(c.timing.missed_deadlines for c in checks),
+        "latency_ms_p50": _pct(lat, 50),
+        "latency_ms_p99": _pct(lat, 99),
+        "period_jitter_ms_p99": _pct(jit, 99),
+        "counter_breaks": sum(sum(c.timing.counter_breaks.values()) for c in checks),
+        "invalid_frames": sum(sum(c.invalid_frames.values()) for c in checks),
+    }
+    names = sorted({n for c in checks for n in c.pressure.checks})
+    pressure: dict = {}
+    for n in names:
+        res = [c.pressure.checks[n]["pass"] for c in checks if n in c.pressure.checks]
+        pressure[n] = {
+            "passed": sum(r is True for r in res),
+            "failed": sum(r is False for r in res),
+            "not_applicable": sum(r is None for r in res),
+        }
+    delays = [c.pressure.delay_ms for c in checks if c.pressure.delay_ms is not None]
+    taus = [c.pressure.tau_ms for c in checks if c.pressure.tau_ms is not None]
+    pressure["identified_delay_ms"] = {"min": min(delays), "max": max(delays)} if delays else None
+    pressure["identified_tau_ms"] = {"min": min(taus), "max": max(taus)} if taus else None
+    pressure["pass"] = all(c.pressure.passed for c in checks)
+    return {"timing": timing, "pressure_checks": pressure}

@@ -1,0 +1,73 @@
+"""``brakehil ecu``: the ECU process on a CAN bus (its own OS process).
+
+Under the harness it is driven by JSON lines on stdin (``--control stdio``).
+Standalone (``--control none``) it runs one open-ended run until interrupted,
+e.g. against a plant on vcan0 while ``candump -L vcan0`` watches, and prints
+its report as JSON on exit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+from pathlib import Path
+
+from dbc.bus import KINDS, BusError, open_bus, resolve
+from ecu.node import EcuNode, run_standalone, serve
+from ecu.nodeconfig import DEFAULT_PATH, NodeConfig
+from hil import controllers, settings
+from hil.cli import UsageError
+
+
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("ecu", help="run the ECU process on a CAN bus", description=__doc__)
+    p.add_argument("--bus", choices=[k for k in KINDS if k != "none"], default="auto", help="transport")
+    p.add_argument("--channel", help="vcan0 / can0 (socketcan), GROUP:PORT (udp), name (virtual)")
+    p.add_argument(
+        "--mode",
+        choices=("lockstep", "realtime"),
+        default="lockstep",
+        help="tick on HIL_Clock frames, or every 20 ms on the monotonic clock",
+    )
+    p.add_argument("--controller", choices=controllers.CONTROLLERS, default="passive")
+    p.add_argument("--controller-config", type=Path, default=None, metavar="YAML")
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=DEFAULT_PATH,
+        metavar="YAML",
+        help=f"ECU process settings (default: {DEFAULT_PATH.name})",
+    )
+    p.add_argument(
+        "--control",
+        choices=("stdio", "none"),
+        default="none",
+        help="stdio: runs commanded by the harness on stdin; none: one run until interrupted",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    config = settings.load(NodeConfig, args.config)
+    try:
+        controller = controllers.make_controller(args.controller, config_path=args.controller_config)
+    except controllers.ControllerUnavailable as exc:
+        raise UsageError(f"--controller {args.controller}: {exc}") from None
+    try:
+        bus = open_bus(resolve(args.bus, args.channel))
+    except BusError as exc:
+        raise UsageError(str(exc)) from None
+    node = EcuNode(controller, config, bus)
+    try:
+        if args.control == "stdio":
+            serve(node, args.mode)
+        else:
+            stop = threading.Event()
+            signal.signal(signal.SIGTERM, lambda *_: stop.set())
+            signal.signal(signal.SIGINT, lambda *_: stop.set())
+            report = run_standalone(node, args.mode, stop)
+            print(report.to_json())
+    finally:
+        bus.shutdown()
+    return 0

@@ -1,0 +1,74 @@
+"""``brakehil plant``: the plant process on a CAN bus (its own OS process).
+
+Under the harness it is driven by JSON lines on stdin (``--control stdio``).
+Standalone (``--control none``) it runs one straight-line coast (or a constant
+steering angle) for ``--duration`` seconds and prints its report as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dbc.bus import KINDS, BusError, open_bus, resolve
+from hil import settings
+from hil.cli import UsageError
+from plant.node import DEFAULT_PATH, PlantNode, PlantNodeConfig, serve
+from plant.params import DEFAULT_PATH as PLANT_PARAMS
+from plant.params import PlantParams
+from plant.vehicle import Plant
+
+
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("plant", help="run the plant process on a CAN bus", description=__doc__)
+    p.add_argument("--bus", choices=[k for k in KINDS if k != "none"], default="auto", help="transport")
+    p.add_argument("--channel", help="vcan0 / can0 (socketcan), GROUP:PORT (udp), name (virtual)")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--plant-config", type=Path, default=PLANT_PARAMS, metavar="YAML")
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=DEFAULT_PATH,
+        metavar="YAML",
+        help=f"plant process settings (default: {DEFAULT_PATH.name})",
+    )
+    p.add_argument("--control", choices=("stdio", "none"), default="none")
+    p.add_argument("--duration", type=float, default=5.0, metavar="S", help="standalone: run length")
+    p.add_argument("--speed-kph", type=float, default=80.0, help="standalone: initial speed")
+    p.add_argument("--swa-deg", type=float, default=0.0, help="standalone: constant steering-wheel angle")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    node_config = settings.load(PlantNodeConfig, args.config)
+    params = settings.load(PlantParams, args.plant_config)
+    if not (math.isfinite(args.duration) and 0.0 < args.duration <= 3600.0):
+        raise UsageError(f"--duration {args.duration}: must be in (0, 3600] s")
+    try:
+        bus = open_bus(resolve(args.bus, args.channel))
+    except BusError as exc:
+        raise UsageError(str(exc)) from None
+    node = PlantNode(Plant(params), node_config, bus)
+    try:
+        if args.control == "stdio":
+            serve(node, args.mode)
+            return 0
+        n = math.ceil(args.duration / node_config.input_step_s)
+        swa = np.full(n, math.radians(args.swa_deg))
+        node.start()
+        try:
+            if args.mode == "lockstep":
+                report, _ = node.run_lockstep(0, swa, args.speed_kph / 3.6)
+            else:
+                report, _ = node.run_realtime(0, swa, args.speed_kph / 3.6, time.monotonic() + 0.1)
+        finally:
+            node.stop()
+        print(json.dumps(json.loads(report.to_json()), indent=2))
+    finally:
+        bus.shutdown()
+    return 0

@@ -1,0 +1,377 @@
+"""The plant process: the vehicle plant on the bus, sending sensor frames and applying requests.
+
+The plant itself (:class:`plant.vehicle.Plant`, with its EHB model) is not
+changed: this node feeds it the steering profile and the caliper pressure
+requests received in ESC_BrakeRequest, and sends every sensor message of the
+DBC at its cycle time. The hydraulic unit's supervision lives here: when no
+valid request has arrived for ``request_timeout_s`` the unit releases (requests
+taken as 0), the fail-safe state of an ESC hydraulic unit.
+
+Schedules:
+
+- ``lockstep``: every ``tick_period_s`` of simulated time the node sends the
+  sensor frames, then HIL_Clock (the test bench's tick), waits for the ECU's
+  answer (ESC_Status with that tick, after ESC_BrakeRequest) and only then
+  advances simulated time; the run is deterministic.
+- ``realtime``: sensor frames at ``t0 + j * sensor_period`` on the monotonic
+  clock (HIL_Clock every tick as the time reference of the recording); over
+  each sensor period the plant integrates with, at every input step, the
+  request that had arrived by that instant on the wall clock.
+
+The harness drives runs with JSON lines on stdin (:func:`serve`). The plant
+never imports ``ecu``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+import can
+import numpy as np
+
+from dbc.codec import Codec, FrameError
+from dbc.e2e import CounterCheck, CounterStatus
+from plant.interface import Measurement, PlantInput
+from plant.vehicle import Plant
+
+DEFAULT_PATH = Path(__file__).with_name("node.yaml")
+WHEELS = ("FL", "FR", "RL", "RR")
+SENSOR_MESSAGES = ("VEH_Steering", "VEH_Inertial", "VEH_WheelSpeeds", "VEH_BrakePressure", "VEH_Sideslip")
+RAD2DEG = 180.0 / math.pi
+SIDESLIP_VALID = 1
+
+
+def _m(unit: str, **bounds: float) -> dict[str, object]:
+    return {"unit": unit, **bounds}
+
+
+@dataclass(frozen=True)
+class PlantNodeConfig:
+    """Settings of the plant process (loaded by the harness from plant/node.yaml)."""
+
+    input_step_s: float = field(metadata=_m("s", gt=0.0, le=0.01))
+    sensor_period_s: float = field(metadata=_m("s", gt=0.0, le=0.1))
+    tick_period_s: float = field(metadata=_m("s", gt=0.0, le=0.1))
+    record_period_s: float = field(metadata=_m("s", gt=0.0, le=0.1))
+    send_sideslip: bool
+    request_timeout_s: float = field(metadata=_m("s", gt=0.0, le=1.0))
+    answer_timeout_s: float = field(metadata=_m("s", gt=0.0, le=60.0))
+
+
+def _every(period: float, step: float, what: str) -> int:
+    n = round(period / step)
+    if n < 1 or abs(n * step - period) > 1e-9:
+        raise ValueError(f"{what} = {period} s must be an integer multiple of input_step_s = {step} s")
+    return n
+
+
+class RequestListener(can.Listener):
+    """Receives ESC_BrakeRequest (checked: length, CRC, range, counter) and ESC_Status (the tick answer)."""
+
+    def __init__(self, codec: Codec) -> None:
+        self.codec = codec
+        self._req_id = codec.message("ESC_BrakeRequest").frame_id
+        self._status_id = codec.message("ESC_Status").frame_id
+        self._lock = threading.Condition()
+        self.reset()
+
+    def reset(self) -> None:
+        with self._lock:
+            self.requests: list[tuple[float, tuple[float, float, float, float]]] = []  # (monotonic, p)
+            self.answered: dict[int, float] = {}  # tick -> monotonic arrival of its ESC_Status
+            self.rejected = 0
+            self._counter = {"ESC_BrakeRequest": CounterCheck(1), "ESC_Status": CounterCheck(1)}
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.arbitration_id not in (self._req_id, self._status_id) or msg.is_error_frame:
+            return
+        now = time.monotonic()
+        try:
+            d = self.codec.decode(msg)
+        except FrameError:
+            with self._lock:
+                self.rejected += 1
+            return
+        status = self._counter[d.name].step(d.counter)
+        with self._lock:
+            if status in (CounterStatus.REPEATED, CounterStatus.WRONG_SEQUENCE):
+                self.rejected += 1
+                return
+            if d.name == "ESC_BrakeRequest":
+                self.requests.append((now, tuple(d.signals[f"ESC_P_Req_{w}"] for w in WHEELS)))
+            else:
+                self.answered[int(d.signals["ESC_Tick"])] = now
+            self._lock.notify_all()
+
+    def wait_answer(self, tick: int, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        with self._lock:
+            while tick not in self.answered:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._lock.wait(remaining)
+            return True
+
+    def latest_before(self, t_monotonic: float, start: int) -> int:
+        """Index of the last request that arrived by ``t_monotonic`` (scanning from ``start``), or -1."""
+        with self._lock:
+            i = start
+            while i + 1 < len(self.requests) and self.requests[i + 1][0] <= t_monotonic:
+                i += 1
+            return i
+
+    def latest(self) -> tuple[float, tuple[float, float, float, float]] | None:
+        with self._lock:
+            return self.requests[-1] if self.requests else None
+
+
+TRACE_SCALARS = ("t_s", "x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "yaw_rate_radps", "ax_mps2", "ay_mps2",
+                 "beta_rad", "swa_rad", "swa_rate_radps", "delta_rad", "alpha_r_rad")
+# p_req_bar: the requests as applied at the plant input
+TRACE_QUADS = ("wheel_speed_radps", "p_act_bar", "alpha_rad", "kappa", "fz_n", "p_req_bar")
+
+
+@dataclass
+class PlantRunReport:
+    """What the plant process reports at the end of a run."""
+
+    run: int
+    mode: str
+    ticks: int
+    unanswered_ticks: int  # lockstep: ticks the ECU did not answer within answer_timeout_s
+    sent: dict[str, int]
+    rejected_requests: int
+    failsafe_steps: int  # input steps spent with the requests released by the timeout
+    late_slots: int  # realtime: sensor slots sent more than one input step late
+    trace: str | None
+
+    def to_json(self) -> str:
+        return json.dumps(self.__dict__, sort_keys=True)
+
+
+class PlantNode:
+    """Runs one manoeuvre at a time on the bus."""
+
+    def __init__(self, plant: Plant, config: PlantNodeConfig, bus: can.BusABC, codec: Codec | None = None):
+        self.plant = plant
+        self.config = config
+        self.bus = bus
+        self.codec = codec or Codec()
+        self.listener = RequestListener(self.codec)
+        self.notifier: can.Notifier | None = None
+        dt = config.input_step_s
+        self.sensor_every = _every(config.sensor_period_s, dt, "sensor_period_s")
+        self.tick_every = _every(config.tick_period_s, dt, "tick_period_s")
+        self.record_every = _every(config.record_period_s, dt, "record_period_s")
+        self.messages = SENSOR_MESSAGES if config.send_sideslip else SENSOR_MESSAGES[:4]
+        self.sent: dict[str, int] = {}
+
+    def start(self) -> None:
+        self.notifier = can.Notifier(self.bus, [self.listener], timeout=0.05)
+
+    def stop(self) -> None:
+        if self.notifier is not None:
+            self.notifier.stop()
+            self.notifier = None
+
+    # -- frames ---------------------------------------------------------------------------
+    def sensor_frames(self, m: Measurement) -> list[tuple[str, can.Message]]:
+        c = self.codec
+        values = {
+            "VEH_Steering": {"VEH_SWA": m.swa_rad * RAD2DEG, "VEH_SWA_Rate": m.swa_rate_radps * RAD2DEG},
+            "VEH_Inertial": {
+                "VEH_YawRate": m.yaw_rate_radps * RAD2DEG,
+                "VEH_Ay": m.ay_mps2,
+                "VEH_Ax": m.ax_mps2,
+            },
+            "VEH_WheelSpeeds": {
+                f"VEH_WheelSpeed_{w}": max(v, 0.0) for w, v in zip(WHEELS, m.wheel_speed_radps, strict=True)
+            },
+            "VEH_BrakePressure": {f"VEH_P_{w}": v for w, v in zip(WHEELS, m.p_act_bar, strict=True)},
+            "VEH_Sideslip": {
+                "VEH_Beta": m.beta_rad * RAD2DEG,
+                "VEH_Vx": max(m.vx_mps, 0.0),
+                "VEH_Sideslip_Status": SIDESLIP_VALID,
+            },
+        }
+        return [(n, c.encode(n, values[n], saturate=True)) for n in self.messages]
+
+    def _send(self, name: str, frame: can.Message) -> None:
+        self.bus.send(frame)
+        self.sent[name] = self.sent.get(name, 0) + 1
+
+    def _send_sensors(self, m: Measurement) -> None:
+        for name, frame in self.sensor_frames(m):
+            self._send(name, frame)
+
+    def _send_clock(self, tick: int, run: int) -> None:
+        self._send(
+            "HIL_Clock", self.codec.encode("HIL_Clock", {"HIL_Clock_Tick": tick, "HIL_Clock_Run": run})
+        )
+
+    # -- runs -----------------------------------------------------------------------------
+    def _begin(self, v0_mps: float) -> Measurement:
+        self.listener.reset()
+        self.codec.reset_counters()
+        self.sent = {n: 0 for n in (*self.messages, "HIL_Clock")}
+        return self.plant.reset(v0_mps)
+
+    def run_lockstep(self, run: int, swa: np.ndarray, v0_mps: float) -> tuple[PlantRunReport, list]:
+        cfg, dt = self.config, self.config.input_step_s
+        m = self._begin(v0_mps)
+        rows: list = []
+        p_req = (0.0, 0.0, 0.0, 0.0)
+        last_valid_t = 0.0
+        unanswered = failsafe = 0
+        n_req_seen = 0
+        for k in range(swa.size):
+            t = k * dt
+            if k % self.sensor_every == 0:
+                self._send_sensors(m)
+            if k % self.tick_every == 0:
+                tick = k // self.tick_every
+                self._send_clock(tick, run)
+                if self.listener.wait_answer(tick, cfg.answer_timeout_s):
+                    latest = self.listener.latest()
+                    if latest is not None and len(self.listener.requests) > n_req_seen:
+                        n_req_seen = len(self.listener.requests)
+                        p_req, last_valid_t = latest[1], t
+                else:
+                    unanswered += 1
+            applied = p_req
+            if t - last_valid_t >= cfg.request_timeout_s - 1e-12:
+                applied, failsafe = (0.0, 0.0, 0.0, 0.0), failsafe + 1
+            if k % self.record_every == 0:
+                rows.append(_row(m, applied))
+            m = self.plant.step(PlantInput(float(swa[k]), applied), dt)
+        if swa.size % self.record_every == 0:
+            rows.append(_row(m, applied))
+        ticks = math.ceil(swa.size / self.tick_every)
+        return self._report(run, "lockstep", ticks, unanswered, failsafe, 0), rows
+
+    def run_realtime(
+        self, run: int, swa: np.ndarray, v0_mps: float, t0: float
+    ) -> tuple[PlantRunReport, list]:
+        """Sensor slot j at ``t0 + j * sensor_period``; the plant catches up over the elapsed period
+        using, at every input step, the request that had arrived by that step's wall-clock instant."""
+        cfg, dt = self.config, self.config.input_step_s
+        m = self._begin(v0_mps)
+        rows: list = []
+        failsafe = late = 0
+        applied = (0.0, 0.0, 0.0, 0.0)
+        n_slots = math.ceil(swa.size / self.sensor_every)
+        k, ri = 0, -1
+        for j in range(n_slots + 1):
+            due = t0 + j * cfg.sensor_period_s
+            _sleep_until(due)
+            if time.monotonic() - due > dt:
+                late += 1
+            # integrate the period that has just elapsed on the wall clock
+            while k < min(j * self.sensor_every, swa.size):
+                wall = t0 + k * dt
+                ri = self.listener.latest_before(wall, ri)
+                arrival, p_req = self.listener.requests[ri] if ri >= 0 else (t0, (0.0, 0.0, 0.0, 0.0))
+                if wall - arrival >= cfg.request_timeout_s:
+                    applied, failsafe = (0.0, 0.0, 0.0, 0.0), failsafe + 1
+                else:
+                    applied = p_req
+                if k % self.record_every == 0:
+                    rows.append(_row(m, applied))
+                m = self.plant.step(PlantInput(float(swa[k]), applied), dt)
+                k += 1
+            if j < n_slots:
+                self._send_sensors(m)
+                if (j * self.sensor_every) % self.tick_every == 0:
+                    self._send_clock(j * self.sensor_every // self.tick_every, run)
+        if swa.size % self.record_every == 0:
+            rows.append(_row(m, applied))
+        ticks = math.ceil(swa.size / self.tick_every)
+        return self._report(run, "realtime", ticks, 0, failsafe, late), rows
+
+    def _report(
+        self, run: int, mode: str, ticks: int, unanswered: int, failsafe: int, late: int
+    ) -> PlantRunReport:
+        return PlantRunReport(
+            run=run,
+            mode=mode,
+            ticks=ticks,
+            unanswered_ticks=unanswered,
+            sent=dict(self.sent),
+            rejected_requests=self.listener.rejected,
+            failsafe_steps=failsafe,
+            late_slots=late,
+            trace=None,
+        )
+
+
+def _row(m: Measurement, applied: tuple[float, ...]) -> tuple:
+    quads = [getattr(m, q) for q in TRACE_QUADS[:-1]]
+    return (*(getattr(m, f) for f in TRACE_SCALARS), *(v for q in quads for v in q), *applied)
+
+
+def save_trace(rows: list, path: Path) -> None:
+    """The plant trace of a run (.npz): every Measurement field every record period, and the
+    requests as applied at the plant input (after the request-timeout supervision)."""
+    n = len(TRACE_SCALARS)
+    a = np.asarray(rows, dtype=float).reshape(-1, n + 4 * len(TRACE_QUADS))
+    arrays = {f: a[:, i] for i, f in enumerate(TRACE_SCALARS)}
+    for i, q in enumerate(TRACE_QUADS):
+        arrays[q] = a[:, n + 4 * i : n + 4 * i + 4]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, **arrays)
+
+
+def _sleep_until(due: float) -> None:
+    while True:
+        remaining = due - time.monotonic()
+        if remaining <= 0.0:
+            return
+        if remaining > 2e-3:
+            time.sleep(remaining - 1e-3)
+        elif remaining > 2e-4:
+            time.sleep(remaining - 2e-4)
+
+
+def serve(node: PlantNode, mode: str, control: IO[str] = sys.stdin, out: IO[str] = sys.stdout) -> None:
+    """JSON-lines control from the harness.
+
+    ``{"cmd": "run", "run": i, "profile": path.npy, "v0_mps": v, "t0": monotonic, "trace": path|null}``
+    runs one manoeuvre (``profile`` holds the steering angle in rad for every input step) and
+    replies ``{"event": "done", "report": {...}}``; ``{"cmd": "quit"}`` ends the process.
+    """
+    node.start()
+    _reply(out, {"event": "ready"})
+    try:
+        for line in control:
+            if not line.strip():
+                continue
+            cmd = json.loads(line)
+            if cmd["cmd"] == "quit":
+                break
+            if cmd["cmd"] != "run":
+                _reply(out, {"event": "error", "reason": f"unknown command {cmd['cmd']!r}"})
+                continue
+            swa = np.load(cmd["profile"])
+            if mode == "lockstep":
+                report, rows = node.run_lockstep(int(cmd["run"]), swa, float(cmd["v0_mps"]))
+            else:
+                report, rows = node.run_realtime(int(cmd["run"]), swa, float(cmd["v0_mps"]), float(cmd["t0"]))
+            if cmd.get("trace"):
+                save_trace(rows, Path(cmd["trace"]))
+                report.trace = cmd["trace"]
+            _reply(out, {"event": "done", "report": json.loads(report.to_json())})
+    finally:
+        node.stop()
+
+
+def _reply(out: IO[str], obj: dict) -> None:
+    out.write(json.dumps(obj) + "\n")
+    out.flush()
