@@ -116,7 +116,8 @@ class IpoptConfig:
     tol: float = field(metadata=_m("-", gt=0.0, lt=1e-2))
     acceptable_tol: float = field(metadata=_m("-", gt=0.0, lt=1.0))
     max_iter: int = field(metadata=_m("-", ge=1))
-    mu_init: float = field(metadata=_m("-", gt=0.0))
+    mu_init: float = field(metadata=_m("-", gt=0.0))  # cold start
+    warm_start_mu_init: float = field(metadata=_m("-", gt=0.0))  # warm start (closed loop)
     warm_start_bound_push: float = field(metadata=_m("-", gt=0.0, lt=1.0))
     warm_start_mult_bound_push: float = field(metadata=_m("-", gt=0.0, lt=1.0))
 

@@ -243,6 +243,7 @@ class Ocp:
             opts.update(
                 {
                     "ipopt.warm_start_init_point": "yes",
+                    "ipopt.mu_init": ip.warm_start_mu_init,
                     "ipopt.warm_start_bound_push": ip.warm_start_bound_push,
                     "ipopt.warm_start_mult_bound_push": ip.warm_start_mult_bound_push,
                 }

@@ -41,7 +41,7 @@ def run(quick: bool) -> dict[str, float | int]:
     ocp = Ocp(cfg)
     points = sample_points(200 if quick else 2000)
     rng = np.random.default_rng(21)
-    cold_ms, warm_ms = [], []
+    cold_ms, warm_ms, warm_iter = [], [], []
     failures = 0
     for xp in points:
         cold = ocp.solve(xp)
@@ -50,8 +50,12 @@ def run(quick: bool) -> dict[str, float | int]:
         nxt = np.clip(xp + TICK_STEP * rng.uniform(-1.0, 1.0, 4), BOX_LO, BOX_HI)
         warm = ocp.solve(nxt, z0=cold.z, lam0=(cold.lam_g, cold.lam_z))
         warm_ms.append(warm.solve_s * 1e3)
+        warm_iter.append(warm.iterations)
         failures += not warm.success
     figures: dict[str, float | int] = {"implicit_points": len(points), "implicit_failures": failures}
     figures.update(_stats("implicit_solve_ms", np.array(warm_ms)))
     figures.update(_stats("implicit_cold_solve_ms", np.array(cold_ms)))
+    # Iteration counts do not depend on how busy the machine is; the times do.
+    figures["implicit_iterations_p50"] = int(np.percentile(warm_iter, 50))
+    figures["implicit_iterations_max"] = int(max(warm_iter))
     return figures
