@@ -32,8 +32,9 @@ from pathlib import Path
 
 import can
 import numpy as np
+import yaml
 
-from dbc.bus import BusSpec, open_bus, resolve
+from dbc.bus import BusError, BusSpec, open_bus, resolve
 from dbc.codec import Codec
 from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
@@ -163,7 +164,12 @@ class BusRun:
 
 
 class BusLoop:
-    """The closed loop over a CAN bus, for :func:`hil.series.run_series`."""
+    """The closed loop over a CAN bus, for :func:`hil.series.run_series`.
+
+    ``plant_params`` (else ``plant_config``) are the plant's parameters, written to the
+    work directory for the plant process; ``record_dir`` receives ``bus.log`` and the
+    nodes' traces and stderr under ``bus/`` (default: a new temporary directory).
+    """
 
     def __init__(
         self,
@@ -174,6 +180,7 @@ class BusLoop:
         channel: str | None = None,
         record_dir: Path | None = None,
         log_name: str = "bus.log",
+        plant_params: PlantParams | None = None,
         plant_config: Path = PLANT_CONFIG,
         plant_node_config: Path = PLANT_NODE_CONFIG,
         ecu_config: Path = ECU_CONFIG,
@@ -184,13 +191,25 @@ class BusLoop:
         if mode not in MODES:
             raise ValueError(f"mode {mode!r}: expected one of {', '.join(MODES)}")
         self.controller, self.mode = controller, mode
-        self.spec: BusSpec = resolve(bus, channel)
+        try:
+            self.spec: BusSpec = resolve(bus, channel)
+            open_bus(self.spec).shutdown()  # fail here, with the reason, rather than mid-series
+        except BusError as exc:
+            from hil.series import LoopUnavailable
+
+            raise LoopUnavailable(f"--bus {bus}: {exc}") from None
         self.record_dir = (
             Path(record_dir) if record_dir is not None else Path(tempfile.mkdtemp(prefix="brakehil-"))
         )
         self.log_path = self.record_dir / log_name
         self.work_dir = self.record_dir / "bus"
-        self.plant_params = settings.load(PlantParams, plant_config)
+        self.plant_params = (
+            plant_params if plant_params is not None else settings.load(PlantParams, plant_config)
+        )
+        if plant_params is not None:  # the plant process loads exactly these parameters
+            self.work_dir.mkdir(parents=True, exist_ok=True)
+            plant_config = self.work_dir / "plant_params.yaml"
+            plant_config.write_text(yaml.safe_dump(settings.to_mapping(plant_params), sort_keys=False))
         self.plant_node = settings.load(PlantNodeConfig, plant_node_config)
         self.ecu_node = settings.load(NodeConfig, ecu_config)
         self.limits = CheckLimits.from_configs(self.plant_params, self.ecu_node)
@@ -408,7 +427,7 @@ class BusLoop:
                 sum(r.plant["sent"].values()) + sum(r.ecu["sent"].values()) + 2 for r in self.runs
             ),
         }
-        out["bus"] = {"kind": self.spec.kind, "channel": self.spec.channel, "mode": self.mode}
+        out["transport"] = {"kind": self.spec.kind, "channel": self.spec.channel, "mode": self.mode}
         out["sideslip_estimator"] = {
             "source_used_by_controller": self.ecu_node.sideslip_source,
             "rms_deg_max": max((e["rms_deg"] for e in errs), default=None),

@@ -40,7 +40,7 @@ from plant.params import PlantParams
 
 BUSES = ("auto", "socketcan", "udp", "virtual", "none")
 MODES = ("lockstep", "realtime")
-BUILT_BUSES = ("none",)
+BUILT_BUSES = ("none", "auto", "socketcan", "udp")  # virtual is in-process only (unit tests)
 
 
 class LoopUnavailable(ValueError):
@@ -63,6 +63,7 @@ def make_loop(
     plant_params: PlantParams,
     test: TestSettings,
     controller_config: Path | None = None,
+    record_dir: Path | None = None,
 ) -> Loop:
     """The closed loop for ``bus`` and ``mode``.
 
@@ -87,7 +88,21 @@ def make_loop(
                 controller, config_path=controller_config
             ),
         )
-    raise LoopUnavailable(f"--bus {bus} is not available yet (built: {', '.join(BUILT_BUSES)})")
+    if bus not in BUILT_BUSES:
+        raise LoopUnavailable(f"--bus {bus} is not available yet (built: {', '.join(BUILT_BUSES)})")
+    from hil.harness import BusLoop  # plant and ECU as OS processes on the bus, every frame recorded
+
+    return BusLoop(
+        controller,
+        bus=bus,
+        mode=mode,
+        plant_params=plant_params,
+        record_dir=record_dir,
+        controller_config=controller_config,
+        yaw_rate_bound_radps=controllers.yaw_rate_error_bound_radps(
+            controller, config_path=controller_config
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -116,6 +131,7 @@ class SeriesResult:
     config_hash: str
     criteria: dict[str, float] = field(default_factory=dict)  # the thresholds the runs were judged by
     bounds: dict[str, float] = field(default_factory=dict)  # e_max_dps, alpha_r_max_deg for plots
+    bus_figures: dict = field(default_factory=dict)  # bus loops: timing, pressure_checks, recording
 
     @property
     def passed(self) -> bool:
@@ -154,6 +170,7 @@ class SeriesResult:
                     for run, fit in zip(self.sis.runs, self.sis.fits, strict=True)
                 ],
             }
+        summary.update(self.bus_figures)
         return _clean(summary)
 
     def to_json(self) -> str:
@@ -316,6 +333,7 @@ def run_series(
     plant_params: PlantParams,
     controller_config: Path | None = None,
     progress: bool = True,
+    record_dir: Path | None = None,
 ) -> SeriesResult:
     """SIS (unless ``a_deg`` is given), then the SWD series in each direction.
 
@@ -330,6 +348,7 @@ def run_series(
         plant_params=plant_params,
         test=test,
         controller_config=controller_config,
+        record_dir=record_dir,
     )
     if a_deg is not None and not (math.isfinite(a_deg) and a_deg > 0.0):
         raise ValueError(f"A = {a_deg!r} deg: must be a positive number")
@@ -348,6 +367,7 @@ def run_series(
                 bar.set_postfix_str(f"{direction}_{step.label}")
                 runs.append(run_swd(loop, test, step, direction))
                 bar.update()
+    bus_figures = loop.finish() if hasattr(loop, "finish") else {}  # bus loops: stop the processes
     return SeriesResult(
         controller=controller,
         bus=bus,
@@ -365,6 +385,7 @@ def run_series(
             "responsiveness_min_A": test.criteria.responsiveness_min_A,
         },
         bounds=controllers.stability_bounds(config_path=controller_config),
+        bus_figures=bus_figures,
     )
 
 

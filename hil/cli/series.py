@@ -132,6 +132,7 @@ def execute(args: argparse.Namespace, *, directions: tuple[str, ...], amplitudes
             test=test,
             plant_params=plant_params,
             controller_config=args.controller_config,
+            record_dir=args.out,
         )
     except LoopUnavailable as exc:
         raise UsageError(str(exc)) from None
