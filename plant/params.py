@@ -82,7 +82,7 @@ class TyreParams:
     ``dfz = (Fz - fz_nominal) / fz_nominal``. Combined slip: the cosine
     weighting functions G_xa (longitudinal force reduced by slip angle) and
     G_yk (lateral force reduced by longitudinal slip). Transient slip: first
-    order relaxation lengths.
+    order relaxation lengths, with MF-Tyre's slip-velocity damping at low speed.
     """
 
     fz_nominal_n: float = _num("N", gt=500.0, le=20000.0)
@@ -111,6 +111,8 @@ class TyreParams:
     rcy1: float = _num("-", gt=0.0, le=3.0)
     relaxation_long_m: float = _num("m", gt=0.01, le=2.0)
     relaxation_lat_m: float = _num("m", gt=0.01, le=2.0)
+    low_speed_mps: float = _num("m/s", gt=0.0, le=10.0)  # MF-Tyre VXLOW: damping fades out above it
+    low_speed_damping_ns_per_m: float = _num("N s/m", ge=0.0, le=1.0e5)  # at nominal load
 
     def cornering_stiffness(self, fz_n: float) -> float:
         """Pure-slip cornering stiffness dFy/dalpha at alpha = 0 (N/rad), MF 5.2 K_y.

@@ -65,13 +65,19 @@ P_TYRE_R = P_TYRE_F + N_TYRE
 N_P = P_TYRE_R + N_TYRE
 (T_FZ0, T_PCX1, T_PDX1, T_PDX2, T_PEX1, T_PEX2, T_PEX3, T_PEX4, T_PKX1, T_PKX2, T_PKX3,
  T_PCY1, T_PDY1, T_PDY2, T_PEY1, T_PEY2, T_PKY1, T_PKY2,
- T_RBX1, T_RBX2, T_RCX1, T_RBY1, T_RBY2, T_RCY1, T_SIGX, T_SIGY) = range(26)
-assert N_TYRE == 26, "TyreParams and the kernel's tyre layout disagree"
+ T_RBX1, T_RBX2, T_RCX1, T_RBY1, T_RBY2, T_RCY1, T_SIGX, T_SIGY, T_VLOW, T_DLOW) = range(28)
+assert N_TYRE == 28, "TyreParams and the kernel's tyre layout disagree"
+
+# Relaxation lengths shrink with the secant stiffness of the tyre (Pacejka, Tire and Vehicle Dynamics,
+# 7.2: sigma = dF/dslip / c): a sliding tyre has little deflection to unwind. Floored so that
+# |v| / sigma stays within RK4's stability range at 1 ms up to ~50 m/s.
+SIGMA_FLOOR = 0.2
 
 # --- auxiliary outputs of the right-hand side --------------------------------------------------------
 A_FZ, A_FX, A_FY = 0, 4, 8  # 4 each: vertical load, tyre-frame Fx, Fy
 A_AX, A_AY, A_DELTA = 12, 13, 14
-N_AUX = 15
+A_SIGX, A_SIGY = 15, 19  # 4 each: effective relaxation lengths
+N_AUX = 23
 
 
 def pack_params(params: PlantParams) -> np.ndarray:
@@ -95,9 +101,13 @@ def pack_params(params: PlantParams) -> np.ndarray:
 
 @njit(cache=True)
 def _magic_formula(p, o, kappa, slip, fz, mu):
-    """MF 5.2 combined-slip forces (tyre frame) for slip ratio ``kappa`` and ``slip`` = tan(alpha)."""
+    """MF 5.2 combined-slip forces (tyre frame) for slip ratio ``kappa`` and ``slip`` = tan(alpha).
+
+    Also returns the pure-slip secant stiffness ratios F/(K slip) (1 in the linear range,
+    small when the tyre slides) that shorten the relaxation lengths when sliding.
+    """
     if fz <= 0.0:
-        return 0.0, 0.0
+        return 0.0, 0.0, 1.0, 1.0
     fz0 = p[o + T_FZ0]
     dfz = (fz - fz0) / fz0
     # pure longitudinal slip
@@ -125,7 +135,10 @@ def _magic_formula(p, o, kappa, slip, fz, mu):
     gxa = max(math.cos(p[o + T_RCX1] * math.atan(bxa * slip)), 0.0)
     byk = p[o + T_RBY1] * math.cos(math.atan(p[o + T_RBY2] * slip))
     gyk = max(math.cos(p[o + T_RCY1] * math.atan(byk * kappa)), 0.0)
-    return gxa * fx0, gyk * fy0
+    # secant stiffness over initial stiffness, for the slip-dependent relaxation lengths
+    sec_x = fx0 / (kx * kappa) if abs(kappa) > 1e-9 else 1.0
+    sec_y = fy0 / (ky * slip) if abs(slip) > 1e-9 else 1.0
+    return gxa * fx0, gyk * fy0, sec_x, sec_y
 
 
 @njit(cache=True)
@@ -166,11 +179,14 @@ def _rhs(x, swa, pbar, dirs, p, dx, aux):
     mu = p[P_MU]
     for i in range(4):
         o = P_TYRE_F if i < 2 else P_TYRE_R
-        fxw, fyw = _magic_formula(p, o, x[SKAP + i], x[SSLIP + i], aux[A_FZ + i], mu)
+        fxw, fyw, sec_x, sec_y = _magic_formula(p, o, x[SKAP + i], x[SSLIP + i], aux[A_FZ + i], mu)
         aux[A_FX + i] = fxw
         aux[A_FY + i] = fyw
+        aux[A_SIGX + i] = p[o + T_SIGX] * min(max(sec_x, SIGMA_FLOOR), 1.0)
+        aux[A_SIGY + i] = p[o + T_SIGY] * min(max(sec_y, SIGMA_FLOOR), 1.0)
 
-    # road-wheel angle: ratio, minus the lateral-force compliance steer of the front axle
+    # road-wheel angle: ratio, minus the lateral-force compliance steer of the front axle (from the
+    # MF forces; the low-speed damping below is left out of it to keep the loop explicit)
     delta = swa / p[P_RATIO] - p[P_COMP] * (aux[A_FY + 0] + aux[A_FY + 1])
     aux[A_DELTA] = delta
     cd = math.cos(delta)
@@ -187,23 +203,32 @@ def _rhs(x, swa, pbar, dirs, p, dx, aux):
         yi = half if (i % 2) == 0 else -half
         c = cd if front else 1.0
         s = sd if front else 0.0
-        fxw = aux[A_FX + i]
-        fyw = aux[A_FY + i]
-        fxb = fxw * c - fyw * s
-        fyb = fxw * s + fyw * c
-        fx_sum += fxb
-        fy_sum += fyb
-        mz_sum += xi * fyb - yi * fxb
+        o = P_TYRE_F if front else P_TYRE_R
+        omega = x[SOM + i]
         # wheel-centre velocity in the wheel frame
         vxi = vx - r * yi
         vyi = vy + r * xi
         v_long = vxi * c + vyi * s
         v_lat = -vxi * s + vyi * c
         v_abs = max(abs(v_long), vfloor)
-        o = P_TYRE_F if front else P_TYRE_R
-        omega = x[SOM + i]
-        dx[SKAP + i] = (rw * omega - v_long - v_abs * x[SKAP + i]) / p[o + T_SIGX]
-        dx[SSLIP + i] = (-v_lat - v_abs * x[SSLIP + i]) / p[o + T_SIGY]
+        fxw = aux[A_FX + i]
+        fyw = aux[A_FY + i]
+        # MF-Tyre's low-speed damping: below v_low the relaxation states alone form an undamped tyre
+        # spring; a slip-velocity damper, faded out with speed, takes the energy out of it
+        if v_abs < p[o + T_VLOW]:
+            fade = 0.5 * (1.0 + math.cos(math.pi * v_abs / p[o + T_VLOW]))
+            damping = fade * p[o + T_DLOW] * aux[A_FZ + i] / p[o + T_FZ0]
+            fxw += damping * (rw * omega - v_long)
+            fyw -= damping * v_lat
+            aux[A_FX + i] = fxw
+            aux[A_FY + i] = fyw
+        fxb = fxw * c - fyw * s
+        fyb = fxw * s + fyw * c
+        fx_sum += fxb
+        fy_sum += fyb
+        mz_sum += xi * fyb - yi * fxb
+        dx[SKAP + i] = (rw * omega - v_long - v_abs * x[SKAP + i]) / aux[A_SIGX + i]
+        dx[SSLIP + i] = (-v_lat - v_abs * x[SSLIP + i]) / aux[A_SIGY + i]
         if dirs[i] == 0:
             dx[SOM + i] = 0.0
         else:

@@ -73,6 +73,10 @@ tyre_front: &tyre                         # 255/55 R18 SUV tyre, MF 5.2 subset
   relaxation_long_m: 0.15                 # longitudinal relaxation length, 0.1-0.2 m for car tyres (Pacejka,
                                           # "Tire and Vehicle Dynamics", ch. 7); also regularises slip at standstill
   relaxation_lat_m: 0.40                  # lateral relaxation length, ~0.6 x R0 for car tyres (ADAMS pTy1 R0 scaled)
+  low_speed_mps: 3.0                      # below this the relaxation states need extra damping (MF-Tyre VXLOW
+                                          # idea); 3 m/s covers the last metres of a stop, nothing of R13-H
+  low_speed_damping_ns_per_m: 4000.0      # ~0.7 of critical for the wheel's tyre-spring mode: equivalent mass
+                                          # I/R^2 ~ 9 kg on Kx/sigma_x ~ 840 kN/m (2 sqrt(k m) ~ 5500 N s/m)
 
 tyre_rear:                                # the same tyre on the rear axle (YAML merge of the front set) ...
   <<: *tyre

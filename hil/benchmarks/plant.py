@@ -4,6 +4,11 @@ The manoeuvre is a 0.7 Hz sine-with-dwell-like steer at 80 km/h with pressure
 requests on two calipers, so that the tyre, load-transfer and brake paths all
 run (a straight coast would flatter the figure). Compilation happens before the
 clock starts (numba cache or not).
+
+``plant_realtime_factor`` is 10 ms over the median wall time of one 10 ms call:
+robust against preemption by other processes on a shared machine.
+``plant_realtime_factor_wall`` is the plain total (simulated time / wall time),
+which such preemption lowers.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ def _command(t_s: float) -> PlantInput:
 
 
 def run(quick: bool) -> dict[str, float]:
-    """Return ``plant_realtime_factor`` and the per-call latency percentile ``plant_step_us_p50``."""
+    """Real-time factors (median-based and total) and per-call latency percentiles."""
     params = settings.load(PlantParams, DEFAULT_PATH)
     plant = Plant(params)
     plant.reset(v0_mps=80.0 / 3.6)
@@ -42,7 +47,11 @@ def run(quick: bool) -> dict[str, float]:
         plant.step(cmd, STEP_S)
         durations.append(time.perf_counter() - t0)
     wall = time.perf_counter() - start
+    p50 = statistics.median(durations)
+    p99 = statistics.quantiles(durations, n=100)[98]
     return {
-        "plant_realtime_factor": round(n_calls * STEP_S / wall, 1),
-        "plant_step_us_p50": round(statistics.median(durations) * 1e6, 1),
+        "plant_realtime_factor": round(STEP_S / p50, 1),
+        "plant_realtime_factor_wall": round(n_calls * STEP_S / wall, 1),
+        "plant_step_us_p50": round(p50 * 1e6, 1),
+        "plant_step_us_p99": round(p99 * 1e6, 1),
     }
