@@ -13,7 +13,16 @@ from ecu.interface import BrakeRequest, PassiveController, SensorData
 from hil import controllers, settings
 from hil.closedloop import InProcessLoop, Timeseries
 from hil.r13h import Amplitude, swd_profile
-from hil.series import LoopUnavailable, make_loop, run_series, run_sis, run_swd, write_outputs
+from hil.series import (
+    BUILT_BUSES,
+    BUSES,
+    LoopUnavailable,
+    make_loop,
+    run_series,
+    run_sis,
+    run_swd,
+    write_outputs,
+)
 from hil.testconfig import DEFAULT_PATH, TestSettings
 from plant.params import DEFAULT_PATH as PLANT_PATH
 from plant.params import PlantParams
@@ -140,7 +149,9 @@ def test_series_outputs(tmp_path, plant_params):
 
 
 def test_unbuilt_bus_and_mode_are_named(plant_params):
-    for bus in ("udp", "socketcan", "virtual", "auto"):
+    unbuilt = [bus for bus in BUSES if bus not in BUILT_BUSES]
+    assert "virtual" in unbuilt  # in-process python-can bus: unit tests of the nodes only
+    for bus in unbuilt:
         with pytest.raises(LoopUnavailable, match=f"--bus {bus} is not available yet"):
             make_loop("passive", bus=bus, mode="lockstep", plant_params=plant_params, test=TEST)
     with pytest.raises(LoopUnavailable, match="--mode realtime"):
