@@ -14,11 +14,12 @@
 CC ?= cc
 GEN_DIR ?= generated
 BUILD_DIR ?= build
-STORAGE ?= DOUBLE
+# STORAGE=FLOAT or DOUBLE overrides the storage type the tables were generated with.
+STORAGE ?=
 
 CSTD := -std=c99
 WARN := -Wall -Wextra -Werror -pedantic -Wshadow -Wstrict-prototypes -Wmissing-prototypes
-CPPFLAGS_ALL := -Iinclude -Isrc -I$(GEN_DIR) -DENMPC_STORAGE_$(STORAGE)
+CPPFLAGS_ALL := -Iinclude -Isrc -I$(GEN_DIR) $(if $(STORAGE),-DENMPC_STORAGE_$(STORAGE))
 SRCS := $(wildcard src/*.c) $(GEN_DIR)/enmpc_law_data.c
 HDRS := $(wildcard include/*.h src/*.h) $(GEN_DIR)/enmpc_law_data.h
 

@@ -1,0 +1,152 @@
+"""The C code generator: golden output, determinism, table layout, operation count, bad artifacts."""
+
+from __future__ import annotations
+
+import copy
+import json
+import re
+import subprocess
+import sys
+
+import pytest
+from conftest import build
+from fwlaws import GOLDEN_DIR, REPO, random_law
+
+from ecu import codegen
+from ecu.explicit import artifact
+from ecu.firmware import Firmware
+from hil.cli import main as brakehil
+
+GOLDEN_LAW = GOLDEN_DIR / "law_small.json"
+REGEN_GOLDEN = "python -m ecu.codegen --law tests/firmware/golden/law_small.json --out tests/firmware/golden"
+
+
+def test_golden_output_unchanged():
+    """The generator's output for the committed small law is byte-for-byte the committed golden files."""
+    gen = codegen.generate_file(GOLDEN_LAW)
+    for name, text in (("enmpc_law_data.h", gen.header), ("enmpc_law_data.c", gen.source)):
+        assert (GOLDEN_DIR / name).read_text() == text, f"golden {name} differs; if intended: {REGEN_GOLDEN}"
+
+
+def test_golden_law_is_the_synthetic_law():
+    assert artifact.load(GOLDEN_LAW).law_hash == artifact.synthetic_law().law_hash
+
+
+def test_output_is_deterministic_and_location_free(tmp_path):
+    law = random_law(seed=11, depth=3)
+    a = codegen.generate(law)
+    law.save(tmp_path / "copy.json")
+    b = codegen.generate_file(tmp_path / "copy.json")
+    assert (a.header, a.source) == (b.header, b.source)
+    text = a.header + a.source
+    assert str(REPO) not in text and str(tmp_path) not in text
+    assert not re.search(r"20\d\d-\d\d-\d\d|\d\d:\d\d:\d\d", text), "no dates or times in generated code"
+    assert f'#define ENMPC_LAW_HASH "{law.law_hash}"' in a.header
+    assert "Regenerate: brakehil codegen" in a.header and law.law_hash in a.source.splitlines()[1]
+
+
+def test_indices_are_integer_arrays_in_the_smallest_type():
+    gen = codegen.generate_file(GOLDEN_LAW)
+    for name in ("tree_axis", "tree_left", "tree_right", "tree_leaf"):
+        assert re.search(rf"extern const int8_t enmpc_{name}\[", gen.header), name
+    for name in ("part_region_start", "region_row_start", "row_ref", "region_law"):
+        assert re.search(rf"extern const uint8_t enmpc_{name}\[", gen.header), name
+    assert "extern const enmpc_store_t enmpc_tree_split[" in gen.header
+    assert codegen._int_type([-1, 127]) == "int8_t"
+    assert codegen._int_type([-1, 128]) == "int16_t"
+    assert codegen._int_type([0, 255]) == "uint8_t"
+    assert codegen._int_type([0, 70000]) == "uint32_t"
+
+
+def test_deduplication_and_operation_count():
+    law = random_law(seed=5, depth=4, cuts=3)
+    gen = codegen.generate(law)
+    rows = [len(r.b) for p in law.partitions for r in p.regions]
+    # every cut is shared by the regions on both sides, with opposite orientation: stored once
+    assert gen.n_row_refs == sum(rows)
+    assert gen.n_halfplanes <= 3 * len(law.partitions) < sum(rows)
+    assert gen.n_laws < law.n_regions  # the zero law appears in many regions
+    assert gen.ops.depth_max == law.tree.depth_max() + 1  # nodes visited = edges + 1
+    assert gen.ops.rows_worst == max(sum(len(r.b) for r in p.regions) for p in law.partitions)
+    assert gen.ops.regions_per_partition_max == max(len(p.regions) for p in law.partitions)
+    assert f"#define ENMPC_ROWS_WORST ({gen.ops.rows_worst}u)" in gen.header
+
+
+@pytest.mark.parametrize("storage", ["double", "float"])
+def test_table_bytes_match_the_compiled_tables(tmp_path, storage):
+    law = random_law(seed=5, depth=3)
+    gen = codegen.generate(law, storage=storage)
+    fw = Firmware(build(law, tmp_path, storage=storage) / "libenmpc.so", expected_law_hash=law.law_hash)
+    assert fw.info["table_bytes"] == gen.table_bytes
+    assert fw.info["storage_bytes"] == {"double": 8, "float": 4}[storage]
+    assert fw.info["n_regions"] == law.n_regions and fw.info["rows_worst"] == gen.ops.rows_worst
+
+
+def _mapping() -> dict:
+    return codegen.law_mapping(artifact.synthetic_law())
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda m: m["tree"]["left"].__setitem__(0, 0), "tree.left[0]"),
+        (lambda m: m["tree"]["right"].__setitem__(2, 9), "tree.right[2]"),
+        (lambda m: m["tree"]["axis"].__setitem__(2, 7), "tree.axis[2]"),
+        (lambda m: m["tree"]["leaf"].__setitem__(4, 1), "tree.leaf[4]"),
+        (lambda m: m["symmetry"].__setitem__("swap", [0, 0, 3, 2]), "symmetry.swap"),
+        (lambda m: m["box_lo"].__setitem__(1, -0.3), "box_lo[1]"),
+        (lambda m: m["controller"].pop("kus"), "controller"),
+        (lambda m: m["partitions"][1]["regions"][0]["A"][0].__setitem__(2, float("nan")), "A[0][2]"),
+        (lambda m: m["partitions"][2]["regions"][0]["F"].pop(), "regions[0].F"),
+        (lambda m: m["partitions"][0].__setitem__("regions", []), "partitions[0].regions"),
+    ],
+)
+def test_malformed_artifacts_are_refused_with_the_key(mutate, message):
+    m = copy.deepcopy(_mapping())
+    mutate(m)
+    with pytest.raises(codegen.CodegenError, match=re.escape(message)):
+        codegen.generate(m, source="bad.json")
+
+
+def test_bad_file_gives_a_clear_error(tmp_path):
+    bad = tmp_path / "law.json"
+    bad.write_text(json.dumps({**_mapping(), "law_hash": "0000000000000000"}))
+    with pytest.raises(codegen.CodegenError, match="law_hash"):
+        codegen.generate_file(bad)
+    with pytest.raises(codegen.CodegenError, match="run brakehil synth"):
+        codegen.generate_file(tmp_path / "missing.json")
+
+
+def test_cli_writes_then_checks(tmp_path, capsys):
+    out = tmp_path / "gen"
+    assert brakehil(["codegen", "--law", str(GOLDEN_LAW), "--out", str(out)]) == 0
+    assert "worst case" in capsys.readouterr().out
+    assert brakehil(["codegen", "--law", str(GOLDEN_LAW), "--out", str(out), "--check"]) == 0
+    (out / "enmpc_law_data.c").write_text("/* stale */\n")
+    assert brakehil(["codegen", "--law", str(GOLDEN_LAW), "--out", str(out), "--check"]) == 1
+    assert "run brakehil codegen" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        brakehil(["codegen", "--law", str(tmp_path / "nope.json")])
+    assert exc.value.code == 2
+
+
+def test_module_entry_point(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "ecu.codegen", "--law", str(GOLDEN_LAW), "--out", str(tmp_path), "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=REPO,
+    )
+    summary = json.loads(proc.stdout)
+    assert summary["law_hash"] == artifact.synthetic_law().law_hash and summary["ops"]["depth_max"] == 3
+
+
+def test_committed_generated_files_are_up_to_date():
+    """firmware_c/generated must be the export of the committed law artifact."""
+    if not codegen.DEFAULT_LAW.exists():
+        pytest.skip("no committed law artifact (ecu/explicit/law.json) yet")
+    gen = codegen.generate_file(codegen.DEFAULT_LAW)
+    assert gen.is_current(codegen.DEFAULT_OUT), (
+        f"firmware_c/generated is not the export of law {gen.law_hash}: run brakehil codegen"
+    )
