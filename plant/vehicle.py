@@ -16,7 +16,10 @@ equation becomes infinitely stiff as v -> 0 and an explicit integrator blows up
 when a braked car stops. The transient-slip form
 ``sigma dkappa/dt + |v| kappa = R omega - v`` has the same steady state, is the
 physical tyre lag of MF-Tyre, and stays well posed at standstill (``|v|`` is
-floored at ``slip_speed_floor_mps``).
+floored at ``slip_speed_floor_mps``). Two refinements keep the tyre "spring"
+honest: the relaxation lengths shrink with the tyre's secant stiffness (a sliding
+tyre stores little deflection), and below ``low_speed_mps`` a slip-velocity
+damper, faded out with speed, damps the tyre/wheel mode (MF-Tyre does the same).
 
 Why lagged accelerations: the loads depend on the accelerations, which depend on
 the tyre forces, which depend on the loads. A first-order lag (the roll/pitch
