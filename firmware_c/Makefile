@@ -26,7 +26,7 @@ HDRS := $(wildcard include/*.h src/*.h) $(GEN_DIR)/enmpc_law_data.h
 ARM_CC := arm-none-eabi-gcc
 ARM_SIZE := arm-none-eabi-size
 ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -Os \
-             -ffunction-sections -fdata-sections
+             -ffunction-sections -fdata-sections -fstack-usage
 MCU_DIR := $(BUILD_DIR)/mcu
 
 .PHONY: all asan bench mcu cppcheck clean
@@ -65,6 +65,8 @@ mcu: $(SRCS) $(HDRS) mcu/main.c Makefile
 	@ls $(MCU_DIR)/*.o | grep -v '/main\.o$$' | xargs $(ARM_SIZE) -t | tail -n 1
 	@echo "linked image (with newlib start-up, libm, soft double):"
 	@$(ARM_SIZE) $(MCU_DIR)/enmpc_mcu.elf | tail -n 1
+	@echo "stack, sum over all controller functions (an upper bound: no recursion):"
+	@ls $(MCU_DIR)/*.su | grep -v '/main\.su$$' | xargs cat | awk '{s += $$(NF-1)} END {print "stack_bytes_bound", s}'
 
 cppcheck:
 	cppcheck --quiet --std=c99 --enable=warning,style,performance,portability,unusedFunction \

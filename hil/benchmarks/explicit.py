@@ -1,0 +1,195 @@
+"""Explicit law vs implicit NMPC, side by side on the same parameter points; table and MCU sizes.
+
+Points: the implicit benchmark's sample (:func:`hil.benchmarks.implicit.sample_points`, fixed
+seed, the sine-with-dwell envelope), so the explicit and implicit figures of one ``brakehil bench``
+run are measured on identical x_p; plus 100,000 (quick: 10,000) uniform points over the law's
+whole box (widened by 10 % per side, so the clamping path is timed too) for the worst case.
+
+- ``explicit_eval_ns_p50/p99/max``: ``enmpc_law_evaluate`` timed call by call in the native bench
+  program (``firmware_c/build/enmpc_bench``, -O2, the library's own sources), each point's time
+  the minimum over 5 passes, timer cost subtracted.
+- ``explicit_eval_ns_worst_bound``: the slowest point measured, plus the tree nodes and
+  half-planes the generator's worst-case operation count has beyond that point's, charged at the
+  least-squares cost per operation (see ``firmware_c/bench/enmpc_bench.c``); the larger of the
+  bounds from the two point sets.
+- ``ctypes_call_us_p50``: one ``enmpc_law_evaluate`` through ctypes from Python (what the ECU
+  process pays per tick, arguments prepared); ``firmware_step_us_p50``: the whole
+  ``FirmwareController.step`` (references, law, pressures, BrakeRequest).
+- ``explicit_implicit_solve_ms_p50``: IPOPT (``ecu.ocp``) on the first points of the same sample,
+  warm-started from a neighbouring point one tick away as in the closed loop (the implicit
+  benchmark's method; its own ``implicit_solve_ms_*`` are the same quantity on more points).
+  ``speedup_vs_implicit`` = that p50 / ``explicit_eval_ns_p50``.
+- ``table_bytes``: the tables as compiled into the host library (double storage);
+  ``mcu_*``: the Cortex-M4F build (float storage) from ``arm-none-eabi-size``: flash = text + data
+  of the controller's objects (evaluator + tables), RAM = data + bss + the stack bound (sum of
+  every controller function's frame, from -fstack-usage; no recursion) + the state struct.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import re
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ecu import references
+from ecu.config import DEFAULT_PATH, ControllerConfig
+from ecu.explicit import artifact
+from ecu.firmware import DEFAULT_LAW, EvalT, Firmware, FirmwareController
+from ecu.interface import SensorData
+from ecu.ocp import Ocp
+from hil.benchmarks.implicit import BOX_HI, BOX_LO, TICK_STEP, sample_points
+from hil.settings import load
+
+FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware_c"
+
+
+def _make(target: str, build_dir: Path | None = None) -> str:
+    cmd = ["make", "-s", "-C", str(FIRMWARE_DIR), target]
+    if build_dir is not None:
+        cmd.append(f"BUILD_DIR={build_dir}")
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"make -C firmware_c {target} failed:\n{proc.stdout}{proc.stderr}")
+    return proc.stdout
+
+
+def _native(points: np.ndarray, workdir: Path) -> dict[str, float]:
+    path = workdir / "points.txt"
+    np.savetxt(path, points, fmt="%.17g")
+    proc = subprocess.run(
+        [str(FIRMWARE_DIR / "build" / "enmpc_bench"), str(path), "5"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(proc.stdout)
+
+
+def _ctypes_us(fw: Firmware, points: np.ndarray) -> float:
+    lib = fw._lib
+    x = (ctypes.c_double * 4)()
+    up = (ctypes.c_double * 4)()
+    res = EvalT()
+    ref = ctypes.byref(res)
+    times = []
+    for row in points:
+        x[:] = row.tolist()
+        t0 = time.perf_counter_ns()
+        lib.enmpc_law_evaluate(x, up, ref)
+        times.append(time.perf_counter_ns() - t0)
+    return float(np.percentile(times, 50)) / 1e3
+
+
+def _step_us(ctl: FirmwareController, cfg: ControllerConfig, points: np.ndarray) -> float:
+    """FirmwareController.step on sensor data whose x_p is each point (inverse transformation)."""
+
+    times = []
+    for xp in points:
+        (beta, yaw), (v, delta) = references.state_from_xp(xp, cfg)
+        s = SensorData(
+            t_s=0.0,
+            swa_rad=float(delta * cfg.vehicle.steering_ratio),
+            yaw_rate_radps=float(yaw),
+            ay_mps2=0.0,
+            ax_mps2=0.0,
+            v_mps=float(v),
+            beta_rad=float(beta),
+        )
+        t0 = time.perf_counter_ns()
+        ctl.step(s)
+        times.append(time.perf_counter_ns() - t0)
+    return float(np.percentile(times, 50)) / 1e3
+
+
+def _implicit_ms(cfg: ControllerConfig, points: np.ndarray) -> tuple[float, int]:
+    ocp = Ocp(cfg)
+    rng = np.random.default_rng(21)
+    warm_ms, failures = [], 0
+    for xp in points:
+        cold = ocp.solve(xp)
+        nxt = np.clip(xp + TICK_STEP * rng.uniform(-1.0, 1.0, 4), BOX_LO, BOX_HI)
+        warm = ocp.solve(nxt, z0=cold.z, lam0=(cold.lam_g, cold.lam_z))
+        warm_ms.append(warm.solve_s * 1e3)
+        failures += (not cold.success) + (not warm.success)
+    return float(np.percentile(warm_ms, 50)), failures
+
+
+def _mcu(workdir: Path) -> dict[str, object]:
+    try:
+        out = _make("mcu", workdir / "mcu-build")
+    except RuntimeError as exc:
+        note = "arm-none-eabi-gcc not installed" if "not found" in str(exc) else str(exc).splitlines()[0]
+        return {"mcu_flash_bytes": None, "mcu_ram_bytes": None, "mcu_note": note}
+    totals = re.search(r"^\s*(\d+)\s+(\d+)\s+(\d+)\s+\d+\s+[0-9a-f]+\s+\(TOTALS\)", out, re.M)
+    image = re.search(r"^\s*(\d+)\s+(\d+)\s+(\d+)\s+\d+\s+[0-9a-f]+\s+\S*enmpc_mcu\.elf", out, re.M)
+    stack = re.search(r"stack_bytes_bound (\d+)", out)
+    if not (totals and image and stack):
+        return {"mcu_flash_bytes": None, "mcu_ram_bytes": None, "mcu_note": f"unparsed size output: {out!r}"}
+    text, data, bss = (int(v) for v in totals.groups())
+    state = 4 * 8 + 7 * 4 + 4  # enmpc_state_t on the M4F: u_prev[4] double, 7 uint32, padding to 8
+    return {
+        "mcu_flash_bytes": text + data,
+        "mcu_ram_bytes": data + bss + int(stack.group(1)) + state,
+        "mcu_stack_bytes_bound": int(stack.group(1)),
+        "mcu_image_flash_bytes": int(image.group(1)) + int(image.group(2)),
+        "mcu_image_ram_bytes": int(image.group(2)) + int(image.group(3)),
+        "mcu_note": "Cortex-M4F, -Os, float tables, double arithmetic; image includes newlib start-up",
+    }
+
+
+def run(quick: bool) -> dict[str, object]:
+    if not DEFAULT_LAW.exists():
+        return {"explicit_note": "no ecu/explicit/law.json: run brakehil synth, then brakehil codegen"}
+    return measure(DEFAULT_LAW, quick=quick)
+
+
+def measure(law_path: Path, quick: bool) -> dict[str, object]:
+    """All figures for the law artifact at ``law_path`` (the library must be built from it)."""
+    cfg = load(ControllerConfig, DEFAULT_PATH)
+    law = artifact.load(law_path)
+    _make("all")
+    _make("bench")
+    fw = Firmware(expected_law_hash=law.law_hash)
+    ctl = FirmwareController(law_path=law_path)
+    same = sample_points(200 if quick else 2000)
+    rng = np.random.default_rng(5)
+    lo, hi = np.array(law.box_lo), np.array(law.box_hi)
+    box = lo - 0.1 * (hi - lo) + 1.2 * (hi - lo) * rng.random((10_000 if quick else 100_000, 4))
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        a = _native(same, work)
+        b = _native(box, work)
+        mcu = _mcu(work)
+    implicit_p50, failures = _implicit_ms(cfg, same[: 30 if quick else 300])
+    explicit_p50 = a["p50_ns"]
+    return {
+        "explicit_law_hash": law.law_hash,
+        "explicit_regions": law.n_regions,
+        "explicit_partitions": len(law.partitions),
+        "explicit_points": int(a["n"]),
+        "explicit_eval_ns_p50": explicit_p50,
+        "explicit_eval_ns_p99": a["p99_ns"],
+        "explicit_eval_ns_max": max(a["max_ns"], b["max_ns"]),
+        "explicit_eval_ns_loop": a["loop_ns"],
+        "explicit_box_eval_ns_p50": b["p50_ns"],
+        "explicit_box_eval_ns_p99": b["p99_ns"],
+        "explicit_eval_ns_per_op": b["ns_per_op"],
+        "explicit_ops_worst": int(a["ops_worst"]),
+        "explicit_ops_max_seen": int(max(a["ops_max"], b["ops_max"])),
+        "explicit_eval_ns_worst_bound": max(a["worst_bound_ns"], b["worst_bound_ns"]),
+        "ctypes_call_us_p50": _ctypes_us(fw, same),
+        "firmware_step_us_p50": _step_us(ctl, cfg, same[:500]),
+        "explicit_implicit_points": min(len(same), 30 if quick else 300),
+        "explicit_implicit_failures": failures,
+        "explicit_implicit_solve_ms_p50": implicit_p50,
+        "speedup_vs_implicit": implicit_p50 * 1e6 / explicit_p50 if explicit_p50 > 0 else None,
+        "table_bytes": fw.info["table_bytes"],
+        "table_storage_bytes": fw.info["storage_bytes"],
+        **mcu,
+    }
