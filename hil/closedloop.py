@@ -253,6 +253,10 @@ class InProcessLoop:
             rec.add(m, req, p_req, self.yaw_rate_bound_radps)
         return rec.freeze()
 
+    def finish(self) -> dict:
+        """End of a series: nothing to stop in-process, and no figures beyond the runs'."""
+        return {}
+
 
 @dataclass(frozen=True)
 class RunResult:

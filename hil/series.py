@@ -48,11 +48,17 @@ class LoopUnavailable(ValueError):
 
 
 class Loop(Protocol):
-    """Executes one manoeuvre from a fresh start and returns its record."""
+    """Executes manoeuvres, each from a fresh start, and returns their records.
+
+    ``finish`` ends the series (a bus loop stops its processes and closes the
+    recording) and returns the loop's own sections for ``summary.json``.
+    """
 
     def run(
         self, profile: SteeringProfile, *, v0_mps: float, stop: StopCondition | None = None
     ) -> Timeseries: ...
+
+    def finish(self) -> dict: ...
 
 
 def make_loop(
@@ -341,6 +347,8 @@ def run_series(
     one); None runs the regulation's series for the A found.
     """
     started = time.perf_counter()
+    if a_deg is not None and not (math.isfinite(a_deg) and a_deg > 0.0):
+        raise ValueError(f"A = {a_deg!r} deg: must be a positive number")
     loop = make_loop(
         controller,
         bus=bus,
@@ -350,24 +358,32 @@ def run_series(
         controller_config=controller_config,
         record_dir=record_dir,
     )
-    if a_deg is not None and not (math.isfinite(a_deg) and a_deg > 0.0):
-        raise ValueError(f"A = {a_deg!r} deg: must be a positive number")
     n_sis = 0 if a_deg is not None else 2 * test.sis.runs_per_direction
-    with tqdm(
-        total=n_sis, desc=f"R13-H {controller}", unit="run", disable=None if progress else True, leave=False
-    ) as bar:
-        sis = run_sis(loop, test, DIRECTIONS, bar) if a_deg is None else None
-        a = a_deg if sis is None else sis.A_deg
-        steps = [parse_amplitude(s, a) for s in amplitudes] if amplitudes else amplitude_series(test.swd, a)
-        bar.total = n_sis + len(steps) * len(directions)
-        bar.refresh()
-        runs = []
-        for direction in directions:
-            for step in steps:
-                bar.set_postfix_str(f"{direction}_{step.label}")
-                runs.append(run_swd(loop, test, step, direction))
-                bar.update()
-    bus_figures = loop.finish() if hasattr(loop, "finish") else {}  # bus loops: stop the processes
+    try:
+        with tqdm(
+            total=n_sis,
+            desc=f"R13-H {controller}",
+            unit="run",
+            disable=None if progress else True,
+            leave=False,
+        ) as bar:
+            sis = run_sis(loop, test, DIRECTIONS, bar) if a_deg is None else None
+            a = a_deg if sis is None else sis.A_deg
+            steps = (
+                [parse_amplitude(s, a) for s in amplitudes] if amplitudes else amplitude_series(test.swd, a)
+            )
+            bar.total = n_sis + len(steps) * len(directions)
+            bar.refresh()
+            runs = []
+            for direction in directions:
+                for step in steps:
+                    bar.set_postfix_str(f"{direction}_{step.label}")
+                    runs.append(run_swd(loop, test, step, direction))
+                    bar.update()
+    except BaseException:
+        loop.finish()  # never leave bus processes behind, whatever went wrong
+        raise
+    bus_figures = loop.finish()  # bus loops: stop the processes; their timing and pressure checks
     return SeriesResult(
         controller=controller,
         bus=bus,
