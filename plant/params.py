@@ -144,6 +144,7 @@ class IntegrationParams:
 
     dt_s: float = _num("s", gt=0.0, le=0.001)
     slip_speed_floor_mps: float = _num("m/s", gt=0.0, le=5.0)  # relaxation damping floor at standstill
+    relaxation_floor_ratio: float = _num("-", gt=0.05, le=1.0)  # shortest relaxation length / nominal
 
 
 @dataclass(frozen=True)

@@ -60,8 +60,8 @@ NX = 20
 # --- parameter vector layout (float64, built by pack_params) ---------------------------------------
 (P_M, P_IZ, P_LF, P_LR, P_TF, P_TR, P_H, P_HRF, P_HRR, P_KF, P_KR, P_TLT,
  P_RATIO, P_COMP, P_RW, P_IWF, P_IWR, P_FRR, P_G, P_RHO, P_CDA, P_MU,
- P_KBF, P_KBR, P_TAU, P_RB, P_RREL, P_PMAX, P_DT, P_VFLOOR) = range(30)
-P_TYRE_F = 30
+ P_KBF, P_KBR, P_TAU, P_RB, P_RREL, P_PMAX, P_DT, P_VFLOOR, P_SIGFLOOR) = range(31)
+P_TYRE_F = 31
 TYRE_FIELDS = tuple(f.name for f in dataclasses.fields(TyreParams))
 N_TYRE = len(TYRE_FIELDS)
 P_TYRE_R = P_TYRE_F + N_TYRE
@@ -70,11 +70,6 @@ N_P = P_TYRE_R + N_TYRE
  T_PCY1, T_PDY1, T_PDY2, T_PEY1, T_PEY2, T_PKY1, T_PKY2,
  T_RBX1, T_RBX2, T_RCX1, T_RBY1, T_RBY2, T_RCY1, T_SIGX, T_SIGY, T_VLOW, T_DLOW) = range(28)
 assert N_TYRE == 28, "TyreParams and the kernel's tyre layout disagree"
-
-# Relaxation lengths shrink with the secant stiffness of the tyre (Pacejka, Tire and Vehicle Dynamics,
-# 7.2: sigma = dF/dslip / c): a sliding tyre has little deflection to unwind. Floored so that
-# |v| / sigma stays within RK4's stability range at 1 ms up to ~50 m/s.
-SIGMA_FLOOR = 0.2
 
 # --- auxiliary outputs of the right-hand side --------------------------------------------------------
 A_FZ, A_FX, A_FY = 0, 4, 8  # 4 each: vertical load, tyre-frame Fx, Fy
@@ -95,7 +90,7 @@ def pack_params(params: PlantParams) -> np.ndarray:
         w.rolling_resistance_coeff, e.gravity_mps2, e.air_density_kgpm3, e.drag_area_m2,
         e.road_friction_scale,
         k.gain_front_nm_per_bar, k.gain_rear_nm_per_bar, k.time_constant_s, k.build_rate_bar_per_s,
-        k.release_rate_bar_per_s, k.p_max_bar, i.dt_s, i.slip_speed_floor_mps,
+        k.release_rate_bar_per_s, k.p_max_bar, i.dt_s, i.slip_speed_floor_mps, i.relaxation_floor_ratio,
     ]
     assert len(head) == P_TYRE_F
     tyres = [getattr(t, n) for t in (params.tyre_front, params.tyre_rear) for n in TYRE_FIELDS]
@@ -185,8 +180,10 @@ def _rhs(x, swa, pbar, dirs, p, dx, aux):
         fxw, fyw, sec_x, sec_y = _magic_formula(p, o, x[SKAP + i], x[SSLIP + i], aux[A_FZ + i], mu)
         aux[A_FX + i] = fxw
         aux[A_FY + i] = fyw
-        aux[A_SIGX + i] = p[o + T_SIGX] * min(max(sec_x, SIGMA_FLOOR), 1.0)
-        aux[A_SIGY + i] = p[o + T_SIGY] * min(max(sec_y, SIGMA_FLOOR), 1.0)
+        # relaxation lengths shrink with the secant stiffness (Pacejka, Tire and Vehicle Dynamics,
+        # 7.2: sigma = dF/dslip / c): a sliding tyre has little deflection to unwind
+        aux[A_SIGX + i] = p[o + T_SIGX] * min(max(sec_x, p[P_SIGFLOOR]), 1.0)
+        aux[A_SIGY + i] = p[o + T_SIGY] * min(max(sec_y, p[P_SIGFLOOR]), 1.0)
 
     # road-wheel angle: ratio, minus the lateral-force compliance steer of the front axle (from the
     # MF forces; the low-speed damping below is left out of it to keep the loop explicit)

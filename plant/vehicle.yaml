@@ -96,3 +96,6 @@ brakes:
 integration:
   dt_s: 0.001                             # fixed RK4 step, 1 kHz (the plant process rate)
   slip_speed_floor_mps: 0.5               # tyre relaxation uses max(|v|, this): damped, finite slip at standstill
+  relaxation_floor_ratio: 0.2             # sliding shortens the relaxation lengths down to 0.2 x nominal (3 cm
+                                          # longitudinal): |v| / sigma stays inside RK4's stability range at 1 ms
+                                          # up to ~50 m/s
