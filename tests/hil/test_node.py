@@ -23,7 +23,7 @@ from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
 from hil import settings
 from plant.node import DEFAULT_PATH as PLANT_NODE_CONFIG
-from plant.node import PlantNode, PlantNodeConfig
+from plant.node import TRACE_SCALARS, PlantNode, PlantNodeConfig
 from plant.params import DEFAULT_PATH as PLANT_CONFIG
 from plant.params import PlantParams
 from plant.vehicle import Plant
@@ -278,30 +278,35 @@ class ProportionalYawController:
         return BrakeRequest(p_bar=(fl, fr, 0.0, 0.0), active=p > 0)
 
 
-def _lockstep_run(channel: str, controller, seconds: float = 1.5, *, ecu: bool = True):
+def _lockstep_run(
+    channel: str,
+    controller,
+    seconds: float = 1.5,
+    *,
+    stop: threading.Event | None = None,
+    answer_timeout_s: float | None = None,
+):
     params = settings.load(PlantParams, PLANT_CONFIG)
     pcfg = settings.load(PlantNodeConfig, PLANT_NODE_CONFIG)
-    if not ecu:
-        pcfg = dataclasses.replace(pcfg, answer_timeout_s=0.002)
+    if answer_timeout_s is not None:
+        pcfg = dataclasses.replace(pcfg, answer_timeout_s=answer_timeout_s)
     pbus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     ebus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     obs = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     plant = PlantNode(Plant(params), pcfg, pbus)
     node = EcuNode(controller, CONFIG, ebus)
-    stop = threading.Event()
+    stop = stop or threading.Event()
     worker = threading.Thread(target=node.run_lockstep, args=(stop,))
     try:
         plant.start()
-        if ecu:
-            node.start()
-            worker.start()
+        node.start()
+        worker.start()
         t = np.arange(round(seconds / pcfg.input_step_s)) * pcfg.input_step_s
         swa = np.radians(90.0) * np.sin(2 * np.pi * 0.7 * t)
         report, rows = plant.run_lockstep(0, swa, 80 / 3.6)
     finally:
         stop.set()
-        if ecu:
-            worker.join()
+        worker.join()
         node.stop()
         plant.stop()
     frames = []
@@ -322,7 +327,31 @@ def test_lockstep_is_deterministic_on_the_virtual_bus():
     assert rows1 == rows2
 
 
+class ConstantThenSilent(ConstantController):
+    """Requests pressure, then the ECU stops answering (as if it hung) after ``n`` ticks."""
+
+    def __init__(self, n: int, stop: threading.Event) -> None:
+        super().__init__((80.0, 80.0, 40.0, 40.0))
+        self.n, self.stop = n, stop
+
+    def step(self, sensors: SensorData) -> BrakeRequest:
+        if len(self.seen) + 1 >= self.n:
+            self.stop.set()
+        return super().step(sensors)
+
+
 def test_plant_releases_the_brakes_when_requests_stop():
-    report, rows, reqs = _lockstep_run("no-ecu", None, seconds=0.5, ecu=False)
-    assert reqs == [] and report.unanswered_ticks == report.ticks
-    assert report.failsafe_steps > 0 and all(r[-4:] == (0.0, 0.0, 0.0, 0.0) for r in rows)
+    stop = threading.Event()
+    report, rows, reqs = _lockstep_run(
+        "silent", ConstantThenSilent(15, stop), seconds=1.2, stop=stop, answer_timeout_s=0.01
+    )
+    timeout = settings.load(PlantNodeConfig, PLANT_NODE_CONFIG).request_timeout_s
+    assert len(reqs) == 15 and report.unanswered_ticks == report.ticks - 15
+    applied = np.array([r[-4:] for r in rows])
+    i = len(TRACE_SCALARS) + 4  # after the wheel speeds (plant/node.py row layout)
+    p_act = np.array([r[i : i + 4] for r in rows])
+    t = np.arange(len(rows)) * 0.01
+    last_request_t = 14 * 0.02
+    assert applied[t < last_request_t].max() == 80.0
+    assert np.all(applied[t >= last_request_t + timeout + 1e-9] == 0.0)  # released by the request timeout
+    assert report.failsafe_steps > 0 and p_act[-1].max() < 0.5 and p_act.max() > 30.0
