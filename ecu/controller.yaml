@@ -62,10 +62,23 @@ references:
   # reference within 4 % of the passive steady state up to 0.5 g and within 16 % at 0.67 g.
   cm: 1.6
   ck: 0.625
-  # Gains of Mz,ref (16).
+  # Gains of Mz,ref (16). With Nsc = the bound, Mz,ref = K * Usc,Mz * (N/bound) * (x/bound):
+  # a violation as large as the bound (|e| = 12 deg/s, or |alpha_R| = 9 deg) asks for
+  # 2 * K * 3000 Nm. The seed gives priority to the rear-axle slip angle and a moderate
+  # weight to the yaw-rate error, hence K_alpha = 3 K_e. Closed-loop sweep (plant, SWD runs
+  # 2.5A, 4A, 6.5A, 10.5A, counter-clockwise first): every pair tried in K_e 0.3-1 and
+  # K_alpha 1.5-3 passed with J1, J2 ~0 %; K_e = 1, K_alpha = 3 keeps the rear slip lowest
+  # (max 6.7 deg vs 7.6 deg with 0.3 / 2.0) for about 2 km/h more speed loss. The full
+  # series with these values (`brakehil series --controller implicit --bus none`, A = 24.6
+  # deg, 40 runs): worst J1 and J2 ~0 %, minimum displacement 3.32 m, rear slip <= 6.6 deg.
+  # A large K_alpha also makes up for the brake hydraulics (10 ms delay, 60 ms lag,
+  # 800 bar/s build-up): the moment is asked for at full size as soon as the bound is
+  # crossed, not built up over several ticks.
   k_e: 1.0
   k_alpha_r: 3.0
-  # Braking ratio: front share of the longitudinal force on each side.
+  # Braking ratio: front share of the longitudinal force on each side. The loaded outer
+  # front wheel gives the most yaw moment per unit of lost lateral grip; braking the rear
+  # costs rear lateral force through (10), which is what the controller protects.
   b_ref: 0.75
 
 ocp:
@@ -90,17 +103,29 @@ ocp:
     warm_start_mult_bound_push: 1.0e-9
 
 weights:
-  # Weights of (14).
+  # Weights of (14). The yaw-moment term is the reference (1); the others are relative to
+  # it, with the scaling factors below making each term O(1) at typical magnitudes.
+  # r_fx: the driver coasts (Fx,ref = 0), so total braking is penalised, but an order of
+  # magnitude below the moment, otherwise the controller would trade yaw moment for speed.
   r_fx: 0.1
   r_mz: 1.0
+  # r_b: soft front/rear split per side around b_ref; the optimiser may still shift force
+  # between axles when the tyre-capacity rows or the force bounds bind.
   r_b: 0.2
+  # Slack weights: priority to the rear slip angle (seed). With Np * ts = 60 ms the brakes
+  # move the predicted states little within the horizon, so these act as tie-breakers and
+  # the moment is set mainly through Mz,ref: q_alpha_r 3 or 10 gave the same runs in the
+  # sweep above (rear slip within 0.1 deg).
   q_e: 1.0
   q_alpha_r: 10.0
 
 scaling:
-  # Scaling factors of (14) and (16).
+  # Scaling factors of (14) and (16), in the unit of the term they scale.
+  # Fx: the force of one front caliper at ~90 bar.
   u_fx_n: 5000.0
+  # Mz: about half the moment of one front wheel at p_max (7200 N * d/2 = 5830 Nm).
   u_mz_nm: 3000.0
+  # Braking-ratio residual: a 2 kN misallocation on one side counts as 1.
   u_b_n: 2000.0
   # Slacks scaled by their bounds: N / Nsc = 1 means a violation as large as the bound.
   n_e_radps: 0.10471975511965977  # 6 deg/s
