@@ -1,0 +1,233 @@
+"""Deadline and brake-pressure checks on recorded logs, and ``brakehil check`` on good and corrupt logs.
+
+The logs are synthetic but realistic: actual pressures come from the plant's own
+EHB model driven by the logged requests, frames are encoded through the DBC, and
+the timestamps follow the lockstep or realtime schedule.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+import subprocess
+import sys
+
+import can
+import pytest
+
+from dbc.codec import Codec
+from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
+from ecu.nodeconfig import NodeConfig
+from hil import settings
+from hil.checks import CheckLimits, LogError, check_log, check_run, read_log, summarize
+from hil.cli import check as check_cli
+from plant.interface import PlantInput
+from plant.params import DEFAULT_PATH as PLANT_CONFIG
+from plant.params import PlantParams
+from plant.vehicle import Plant
+
+PARAMS = settings.load(PlantParams, PLANT_CONFIG)
+LIMITS = CheckLimits.from_configs(PARAMS, settings.load(NodeConfig, ECU_CONFIG))
+W = ("FL", "FR", "RL", "RR")
+FAULTS_OFF = {s.name: 0 for s in Codec().message("ESC_Status").signals if s.name.startswith("ESC_Fault_")}
+
+
+def pulse(k: int) -> tuple[float, float, float, float]:
+    """A request pattern with steps up and down (ticks of 20 ms)."""
+    p = 120.0 if 10 <= k < 30 else (40.0 if 45 <= k < 60 else 0.0)
+    return (p, 0.0, p / 2, 0.0)
+
+
+def synth(
+    n_ticks: int = 100,
+    *,
+    request=pulse,
+    params: PlantParams = PARAMS,
+    mode: str = "lockstep",
+    latency_s: float = 0.0005,
+    skip: tuple[int, ...] = (),
+    late: dict[int, float] | None = None,
+    counter_jump_at: int | None = None,
+    run_markers: bool = True,
+) -> list[can.Message]:
+    codec, plant, frames = Codec(), Plant(params), []
+    m = plant.reset(22.0)
+    wall = 1000.0
+
+    def emit(name: str, values: dict, t: float, **kw) -> None:
+        f = codec.encode(name, values, saturate=True, **kw)
+        f.timestamp = t
+        frames.append(f)
+
+    if run_markers:
+        emit(
+            "HIL_Run", {"HIL_Run_Index": 0, "HIL_Run_State": 1, "HIL_Run_Mode": int(mode == "realtime")}, wall
+        )
+    p_req = (0.0,) * 4
+    for k in range(n_ticks):
+        for half in range(2):
+            t_wall = wall + (k * 2 + half) * (0.01 if mode == "realtime" else 0.002)
+            emit("VEH_BrakePressure", {f"VEH_P_{w}": v for w, v in zip(W, m.p_act_bar, strict=True)}, t_wall)
+            if half == 0:
+                emit("HIL_Clock", {"HIL_Clock_Tick": k, "HIL_Clock_Run": 0}, t_wall + 1e-5)
+                if k not in skip:
+                    p_req = request(k)
+                    t_r = t_wall + latency_s + (late or {}).get(k, 0.0)
+                    kw = {"counter": 9} if k == counter_jump_at else {}
+                    emit(
+                        "ESC_BrakeRequest",
+                        {f"ESC_P_Req_{w}": v for w, v in zip(W, p_req, strict=True)},
+                        t_r,
+                        **kw,
+                    )
+                    emit(
+                        "ESC_Status",
+                        {
+                            "ESC_Mode": 2 if max(p_req) > 0 else 1,
+                            "ESC_Active": int(max(p_req) > 0),
+                            "ESC_Tick": k,
+                            **FAULTS_OFF,
+                        },
+                        t_r + 1e-5,
+                    )
+            for _ in range(10):
+                m = plant.step(PlantInput(0.0, p_req), 0.001)
+    if run_markers:
+        emit("HIL_Run", {"HIL_Run_Index": 0, "HIL_Run_State": 0, "HIL_Run_Mode": 0}, wall + 100.0)
+    return frames
+
+
+def run_checks(frames):
+    return check_run(frames, LIMITS, Codec())
+
+
+def test_good_lockstep_log_passes_and_identifies_the_configured_delay_and_lag():
+    r = run_checks(synth())
+    assert r.passed, r.to_json()
+    assert r.timing.ticks == 100 and r.timing.missed_deadlines == 0
+    assert r.timing.latency_ms_p50 == pytest.approx(0.5, abs=0.01)
+    assert r.pressure.delay_ms == pytest.approx(PARAMS.brakes.transport_delay_s * 1e3, abs=1.0)
+    assert r.pressure.tau_ms == pytest.approx(PARAMS.brakes.time_constant_s * 1e3, rel=0.1)
+
+
+def test_a_slower_hydraulic_unit_is_identified_and_fails_the_check():
+    slow = dataclasses.replace(
+        PARAMS, brakes=dataclasses.replace(PARAMS.brakes, transport_delay_s=0.030, time_constant_s=0.120)
+    )
+    r = run_checks(synth(params=slow))
+    check = r.pressure.checks["delay_and_lag"]
+    assert check["pass"] is False
+    assert check["delay_ms"] == pytest.approx(30.0, abs=2.0) and check["tau_ms"] == pytest.approx(
+        120.0, rel=0.15
+    )
+
+
+def test_missing_and_late_requests_are_missed_deadlines():
+    r = run_checks(synth(skip=(7,), late={20: 0.025}, mode="realtime"))
+    assert r.timing.missed_deadlines == 2 and not r.timing.passed
+    assert r.timing.mode == "realtime" and r.timing.period_jitter_ms_p99 > 5.0
+
+
+def test_counter_break_in_the_recording_is_reported():
+    r = run_checks(synth(counter_jump_at=5))
+    assert r.timing.counter_breaks["ESC_BrakeRequest"] == 2  # the jump and the return
+    assert not r.passed
+
+
+def test_request_above_p_max_and_pressure_while_inactive_fail():
+    r = run_checks(synth(request=lambda k: (200.0, 0, 0, 0) if k == 5 else (0, 0, 0, 0)))
+    assert r.pressure.checks["requests_in_range"]["pass"] is False
+    r = run_checks(synth(request=lambda k: (50.0, 0, 0, 0) if k < 90 else (0, 0, 0, 0)))
+    assert r.pressure.checks["release_at_end"]["pass"] is False  # 0.2 s after the last request: still ~2 bar
+    assert r.pressure.checks["release_at_end"]["last_request_bar"] == 0.0
+
+
+def test_build_rate_beyond_the_unit_limit_fails():
+    fast = dataclasses.replace(
+        PARAMS, brakes=dataclasses.replace(PARAMS.brakes, build_rate_bar_per_s=5000.0, time_constant_s=0.015)
+    )
+    r = run_checks(synth(params=fast))
+    assert r.pressure.checks["build_rate"]["pass"] is False
+    assert r.pressure.checks["build_rate"]["max_bar_per_s"] > LIMITS.build_rate_bar_per_s
+
+
+def test_passive_log_has_nothing_to_identify():
+    r = run_checks(synth(request=lambda k: (0.0,) * 4))
+    assert r.pressure.checks["delay_and_lag"]["pass"] is None and r.passed
+
+
+def test_log_file_round_trip_and_summary(tmp_path):
+    path = tmp_path / "bus.log"
+    with can.Logger(str(path)) as log:
+        for f in synth() + synth(mode="realtime"):
+            log(f)
+    runs = check_log(path, LIMITS)
+    assert [r.timing.mode for r in runs] == ["lockstep", "realtime"]
+    s = summarize(runs)
+    assert s["timing"]["ticks"] == 200 and s["timing"]["missed_deadlines"] == 0
+    assert s["timing"]["period_jitter_ms_p99"] == pytest.approx(0.0, abs=0.01)
+    assert s["pressure_checks"]["pass"] is True
+    assert set(s["timing"]) >= {
+        "ticks",
+        "missed_deadlines",
+        "latency_ms_p50",
+        "latency_ms_p99",
+        "period_jitter_ms_p99",
+    }
+
+
+def test_log_without_markers_or_clock_is_one_run(tmp_path):
+    frames = [f for f in synth(run_markers=False) if f.arbitration_id != 0x10]
+    r = run_checks(frames)
+    assert r.timing.ticks == 100 and r.timing.latency_ms_p50 is None and r.timing.missed_deadlines == 0
+
+
+@pytest.mark.parametrize(
+    ("line", "reason"),
+    [
+        ("(1.0) vcan0 100#00", None),
+        ("garbage", "expected '(TIMESTAMP) INTERFACE ID#DATA'"),
+        ("(x) vcan0 100#00", "timestamp is not a number"),
+        ("(1.0) vcan0 100-00", "no '#'"),
+        ("(1.0) vcan0 1G0#00", "not hexadecimal"),
+        ("(1.0) vcan0 100#0011223344556677889", "not hexadecimal"),
+        ("(1.0) vcan0 100#001122334455667788", "at most 8"),
+    ],
+)
+def test_corrupt_log_names_line_and_reason(tmp_path, line, reason):
+    path = tmp_path / "x.log"
+    path.write_text("(0.5) vcan0 101#00\n" + line + "\n")
+    if reason is None:
+        assert len(read_log(path)) == 2
+        return
+    with pytest.raises(LogError, match=f"line 2: (.*){re.escape(reason)}"):
+        read_log(path)
+
+
+def test_check_cli_exit_codes(tmp_path, capsys):
+    good, bad, corrupt = tmp_path / "good.log", tmp_path / "bad.log", tmp_path / "corrupt.log"
+    for path, frames in ((good, synth()), (bad, synth(skip=(3,)))):
+        with can.Logger(str(path)) as log:
+            for f in frames:
+                log(f)
+    corrupt.write_bytes(b"(1.0) vcan0 100#00\n\xff\xfe\n")
+    parser = argparse.ArgumentParser()
+    check_cli.add_subparser(parser.add_subparsers())
+    args = parser.parse_args(["check", str(good), "--json", str(tmp_path / "c.json")])
+    assert args.func(args) == 0
+    assert "check: PASS" in capsys.readouterr().out and (tmp_path / "c.json").exists()
+    args = parser.parse_args(["check", str(bad)])
+    assert args.func(args) == 1
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from hil.cli import main; sys.exit(main())",
+            "check",
+            str(corrupt),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and "not a text candump log" in proc.stderr
