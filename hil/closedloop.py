@@ -15,6 +15,7 @@ recording, so the R13-H evaluation and the reports do not care which loop ran.
 from __future__ import annotations
 
 import csv
+import json
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, fields
@@ -24,6 +25,7 @@ from typing import Protocol
 import numpy as np
 
 from ecu.interface import BrakeRequest, Controller, SensorData
+from hil.r13h import SisFit, SwdMetrics, json_safe
 from hil.testconfig import ClosedLoopSettings
 from plant.interface import Measurement, PlantInput
 from plant.params import PlantParams
@@ -262,7 +264,9 @@ class InProcessLoop:
 class RunResult:
     """One manoeuvre: what was driven, the record, and its evaluation.
 
-    Unpacks simply: ``timeseries, metrics = run``.
+    Unpacks simply: ``timeseries, metrics = run``. ``metrics`` is an
+    :class:`hil.r13h.SwdMetrics` for SWD runs, an :class:`hil.r13h.SisFit` for SIS
+    runs, or the :class:`hil.r13h.MetricsError` that made the record unusable.
     """
 
     name: str  # e.g. "left_4.0A", "sis_left_1"
@@ -271,9 +275,63 @@ class RunResult:
     amplitude_A: float  # NaN for SIS runs
     amplitude_deg: float
     timeseries: Timeseries
-    metrics: object  # hil.r13h.SwdMetrics for SWD, hil.r13h.SisFit for SIS
+    metrics: object
     wall_s: float
 
     def __iter__(self) -> Iterator[object]:
         yield self.timeseries
         yield self.metrics
+
+    @property
+    def passed(self) -> bool:
+        """An SWD run that was evaluated, passed every criterion and never blew up."""
+        m = self.metrics
+        return isinstance(m, SwdMetrics) and m.passed and self.timeseries.all_finite()
+
+    def summary_entry(self) -> dict:
+        """This run's entry of ``summary.json`` (the CSV path relative to the output directory)."""
+        ts, m = self.timeseries, self.metrics
+        entry: dict = {
+            "name": self.name,
+            "direction": self.direction,
+            "amplitude_A": self.amplitude_A,
+            "amplitude_deg": round(self.amplitude_deg, 6),
+            "J1_pct": math.nan,
+            "J2_pct": math.nan,
+            "yaw_rate_peak_dps": math.nan,
+            "lateral_displacement_m": math.nan,
+            "responsiveness_required": False,
+            "pass": self.passed,
+            "max_abs_beta_deg": float(np.degrees(np.max(np.abs(ts.beta_rad)))),
+            "max_abs_alpha_r_deg": float(np.degrees(np.max(np.abs(ts.alpha_r_rad)))),
+            "final_speed_kph": float(3.6 * ts.vx_mps[-1]),
+            "timeseries": f"runs/{self.name}.csv",
+            "all_finite": ts.all_finite(),
+            "max_p_req_bar": float(np.max(ts.p_req_bar)),
+            "wall_s": round(self.wall_s, 4),
+        }
+        if isinstance(m, SwdMetrics):
+            # the CG's path in the earth frame, a cross-check of the integrated ay
+            y_at = float(np.interp(m.displacement_at_s, ts.t_s, ts.y_m))
+            entry.update(
+                {
+                    "J1_pct": m.J1_pct,
+                    "J2_pct": m.J2_pct,
+                    "yaw_rate_peak_dps": m.yaw_rate_peak_dps,
+                    "lateral_displacement_m": m.lateral_displacement_m,
+                    "lateral_displacement_path_m": m.direction_sign * (y_at - float(ts.y_m[0])),
+                    "responsiveness_required": m.responsiveness_required,
+                    "J1_pass": m.J1_pass,
+                    "J2_pass": m.J2_pass,
+                    "displacement_pass": m.displacement_pass,
+                    "metrics": json.loads(m.to_json()),
+                }
+            )
+        elif isinstance(m, SisFit):
+            entry.update(json.loads(m.to_json()))
+        else:
+            entry["error"] = str(m)
+        return json_safe(entry)  # type: ignore[return-value]
+
+    def to_json(self) -> str:
+        return json.dumps(self.summary_entry(), indent=2)

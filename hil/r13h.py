@@ -40,17 +40,21 @@ class MetricsError(ValueError):
     """The recorded signals cannot be evaluated (no steer found, non-uniform sampling, ...)."""
 
 
-def _json(obj: object) -> str:
-    def clean(value: object) -> object:
-        if isinstance(value, float) and not math.isfinite(value):
-            return None  # JSON has no NaN; null means "not defined for this run"
-        if isinstance(value, dict):
-            return {k: clean(v) for k, v in value.items()}
-        if isinstance(value, list | tuple):
-            return [clean(v) for v in value]
-        return value
+def json_safe(value: object) -> object:
+    """JSON-compatible copy: NaN/Inf -> null ("not defined for this run"), numpy scalars -> Python."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
-    return json.dumps(clean(asdict(obj)), indent=2)  # type: ignore[call-overload]
+
+def _json(obj: object) -> str:
+    return json.dumps(json_safe(asdict(obj)), indent=2)  # type: ignore[call-overload]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -303,6 +307,7 @@ class SwdMetrics:
     J1_pct: float
     J2_pct: float
     lateral_displacement_m: float  # at BOS + 1.07 s, towards the first steer, by double integration of ay
+    displacement_at_s: float  # BOS + 1.07 s
     responsiveness_required: bool
     J1_pass: bool
     J2_pass: bool
@@ -384,6 +389,7 @@ def evaluate_swd(
         J1_pct=j1,
         J2_pct=j2,
         lateral_displacement_m=displacement,
+        displacement_at_s=bos + criteria.displacement_delay_s,
         responsiveness_required=required,
         J1_pass=j1_pass,
         J2_pass=j2_pass,

@@ -26,10 +26,10 @@ from hil.r13h import (
     Amplitude,
     MetricsError,
     SisFit,
-    SwdMetrics,
     amplitude_series,
     evaluate_sis,
     evaluate_swd,
+    json_safe,
     parse_amplitude,
     sis_profile,
     steering_amplitude,
@@ -141,11 +141,11 @@ class SeriesResult:
 
     @property
     def passed(self) -> bool:
-        return bool(self.runs) and all(_run_passed(r) for r in self.runs)
+        return bool(self.runs) and all(r.passed for r in self.runs)
 
     def summary(self) -> dict:
         """The content of ``summary.json`` (CSV paths relative to the output directory)."""
-        swd = [_run_entry(r) for r in self.runs]
+        swd = [r.summary_entry() for r in self.runs]
         failed = [e["name"] for e in swd if not e["pass"]]
         disp = [e["lateral_displacement_m"] for e in swd if e["responsiveness_required"]]
         summary: dict = {
@@ -177,7 +177,7 @@ class SeriesResult:
                 ],
             }
         summary.update(self.bus_figures)
-        return _clean(summary)
+        return json_safe(summary)
 
     def to_json(self) -> str:
         return json.dumps(self.summary(), indent=2)
@@ -191,67 +191,6 @@ def _nanmax(values: list) -> float:
 def _nanmin(values: list) -> float:
     v = [x for x in values if x is not None and math.isfinite(x)]
     return min(v) if v else math.nan
-
-
-def _clean(value: object) -> object:
-    """JSON-safe: NaN/Inf -> null, numpy scalars -> Python."""
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def _run_passed(run: RunResult) -> bool:
-    return isinstance(run.metrics, SwdMetrics) and run.metrics.passed and run.timeseries.all_finite()
-
-
-def _run_entry(run: RunResult) -> dict:
-    ts, m = run.timeseries, run.metrics
-    entry: dict = {
-        "name": run.name,
-        "direction": run.direction,
-        "amplitude_A": run.amplitude_A,
-        "amplitude_deg": round(run.amplitude_deg, 6),
-        "J1_pct": math.nan,
-        "J2_pct": math.nan,
-        "yaw_rate_peak_dps": math.nan,
-        "lateral_displacement_m": math.nan,
-        "responsiveness_required": False,
-        "pass": _run_passed(run),
-        "max_abs_beta_deg": float(np.degrees(np.max(np.abs(ts.beta_rad)))),
-        "max_abs_alpha_r_deg": float(np.degrees(np.max(np.abs(ts.alpha_r_rad)))),
-        "final_speed_kph": float(3.6 * ts.vx_mps[-1]),
-        "timeseries": f"runs/{run.name}.csv",
-        "all_finite": ts.all_finite(),
-        "max_p_req_bar": float(np.max(ts.p_req_bar)),
-        "wall_s": round(run.wall_s, 4),
-    }
-    if isinstance(m, SwdMetrics):
-        # the path of the CG in the earth frame, as a cross-check of the integrated ay
-        at = m.bos_s + 1.07
-        path = m.direction_sign * (float(np.interp(at, ts.t_s, ts.y_m)) - float(ts.y_m[0]))
-        entry.update(
-            {
-                "J1_pct": m.J1_pct,
-                "J2_pct": m.J2_pct,
-                "yaw_rate_peak_dps": m.yaw_rate_peak_dps,
-                "lateral_displacement_m": m.lateral_displacement_m,
-                "lateral_displacement_path_m": path,
-                "responsiveness_required": m.responsiveness_required,
-                "J1_pass": m.J1_pass,
-                "J2_pass": m.J2_pass,
-                "displacement_pass": m.displacement_pass,
-                "metrics": json.loads(m.to_json()),
-            }
-        )
-    else:
-        entry["error"] = str(m)
-    return entry
 
 
 def _sis_stop(limit_mps2: float) -> StopCondition:

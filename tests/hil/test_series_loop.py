@@ -91,6 +91,9 @@ def test_run_span_covers_the_regulation_window(plant_params):
     )
     ts, m = run  # a run result unpacks as (timeseries, metrics)
     assert run.name == "left_4.0A"
+    entry = json.loads(run.to_json())
+    assert entry["name"] == "left_4.0A" and entry["J1_pct"] == pytest.approx(m.J1_pct)
+    assert entry["pass"] is run.passed is False  # the passive SUV fails J1 at 4A
     assert m.bos_s - ts.t_s[0] >= 1.0
     assert ts.t_s[-1] - (m.t0_s + 1.75) >= 2.0
     assert ts.all_finite()
