@@ -10,7 +10,9 @@ This is the benchmark for the explicit law. Per tick:
 
 If IPOPT does not report success, the previous command is held, the request is
 flagged ``fallback=True``, the failure is counted in ``diag["ipopt_failures"]``
-and the next tick starts cold (a failed iterate is no warm start).
+and the next tick starts cold (a failed iterate is no warm start). A non-finite
+sensor value (speed, steering, yaw rate, sideslip) is handled the same way and
+counted in ``diag["bad_inputs"]``.
 
 The sideslip angle is taken from ``SensorData.beta_rad`` (the plant's true value
 in-process; an on-board estimate in the ECU process). A missing sideslip is an
@@ -45,6 +47,7 @@ class ImplicitNmpc:
         self._held_fx: tuple[float, float, float, float] = ZERO_QUAD
         self.failures = 0
         self.solves = 0
+        self.bad_inputs = 0
 
     def _solve(self, xp: np.ndarray) -> OcpSolution:
         if self._last is None:
@@ -62,7 +65,10 @@ class ImplicitNmpc:
         delta = sensors.swa_rad / self.cfg.vehicle.steering_ratio
         values = (v, delta, sensors.yaw_rate_radps, sensors.beta_rad)
         if not all(math.isfinite(x) for x in values):
-            raise ValueError(f"ImplicitNmpc: non-finite sensor input (v, delta, yaw rate, beta) = {values}")
+            # A corrupted signal is not a reason to release or to slam the brakes: hold.
+            self.bad_inputs += 1
+            self._last = None
+            return self._hold(psi_ref=math.nan, solve_ms=math.nan, iterations=0, xp=None)
         if v < self.cfg.esc.v_min_mps:
             self._last = None
             self._held_p, self._held_fx = ZERO_QUAD, ZERO_QUAD
@@ -75,15 +81,7 @@ class ImplicitNmpc:
         if not sol.success:
             self.failures += 1
             self._last = None
-            return BrakeRequest(
-                p_bar=self._held_p,
-                active=any(p > 0.0 for p in self._held_p),
-                fallback=True,
-                fx_n=self._held_fx,
-                yaw_rate_ref_radps=psi_ref,
-                solve_ms=solve_ms,
-                diag=self._diag(iterations=sol.iterations, xp=xp),
-            )
+            return self._hold(psi_ref=psi_ref, solve_ms=solve_ms, iterations=sol.iterations, xp=xp)
         self._last = sol
         fx = tuple(float(min(0.0, f)) for f in sol.u0)
         p_bar = brakes.pressure_from_force(fx, self.cfg)
@@ -98,12 +96,25 @@ class ImplicitNmpc:
             diag=self._diag(iterations=sol.iterations, xp=xp, cost=sol.cost),
         )
 
+    def _hold(self, psi_ref: float, solve_ms: float, iterations: int, xp: np.ndarray | None) -> BrakeRequest:
+        """The previous command again, flagged as a fallback."""
+        return BrakeRequest(
+            p_bar=self._held_p,
+            active=any(p > 0.0 for p in self._held_p),
+            fallback=True,
+            fx_n=self._held_fx,
+            yaw_rate_ref_radps=psi_ref,
+            solve_ms=solve_ms,
+            diag=self._diag(iterations=iterations, xp=xp),
+        )
+
     def _diag(
         self, iterations: int, xp: np.ndarray | None = None, cost: float = math.nan
     ) -> dict[str, float]:
         diag = {
             "ipopt_failures": float(self.failures),
             "ipopt_solves": float(self.solves),
+            "bad_inputs": float(self.bad_inputs),
             "ipopt_iterations": float(iterations),
             "cost": cost,
         }

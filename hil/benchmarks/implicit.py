@@ -5,10 +5,13 @@ visits: yaw-rate error +-0.5 rad/s, rear slip angle +-0.15 rad, 10-23 m/s, road-
 angle +-0.2 rad. Every point is solved twice: cold (the default initial guess, as the
 explicit synthesis does) and warm-started from the solution of a neighbouring point
 one 20 ms tick away, as the closed loop does. ``implicit_solve_ms_*`` are the warm
-solves (what the controller pays per tick); ``implicit_cold_solve_ms_*`` the cold ones.
+solves (wall clock: what the controller pays per tick); ``implicit_cold_solve_ms_*`` the
+cold ones; ``implicit_solve_cpu_ms_*`` the CPU time of the warm solves.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -41,21 +44,25 @@ def run(quick: bool) -> dict[str, float | int]:
     ocp = Ocp(cfg)
     points = sample_points(200 if quick else 2000)
     rng = np.random.default_rng(21)
-    cold_ms, warm_ms, warm_iter = [], [], []
+    cold_ms, warm_ms, warm_cpu_ms, warm_iter = [], [], [], []
     failures = 0
     for xp in points:
         cold = ocp.solve(xp)
         cold_ms.append(cold.solve_s * 1e3)
         failures += not cold.success
         nxt = np.clip(xp + TICK_STEP * rng.uniform(-1.0, 1.0, 4), BOX_LO, BOX_HI)
+        cpu0 = time.process_time()
         warm = ocp.solve(nxt, z0=cold.z, lam0=(cold.lam_g, cold.lam_z))
+        warm_cpu_ms.append((time.process_time() - cpu0) * 1e3)
         warm_ms.append(warm.solve_s * 1e3)
         warm_iter.append(warm.iterations)
         failures += not warm.success
     figures: dict[str, float | int] = {"implicit_points": len(points), "implicit_failures": failures}
     figures.update(_stats("implicit_solve_ms", np.array(warm_ms)))
     figures.update(_stats("implicit_cold_solve_ms", np.array(cold_ms)))
-    # Iteration counts do not depend on how busy the machine is; the times do.
+    # Iteration counts and CPU time depend far less on how busy the shared machine is than
+    # the wall-clock times do (the process-time clock ticks in ~1 ms steps on some kernels).
+    figures.update(_stats("implicit_solve_cpu_ms", np.array(warm_cpu_ms)))
     figures["implicit_iterations_p50"] = int(np.percentile(warm_iter, 50))
     figures["implicit_iterations_max"] = int(max(warm_iter))
     return figures

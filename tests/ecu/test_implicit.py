@@ -143,5 +143,16 @@ def test_solver_failure_holds_the_previous_command(ocp, monkeypatch):
     assert ctrl.failures == 0
 
 
+def test_non_finite_input_holds_the_previous_command(ocp):
+    ctrl = ImplicitNmpc(CFG, ocp=ocp)
+    v, delta = 20.0, math.radians(60.0) / 16.0
+    yaw = float(references.psidot_ref(v, delta, CFG)) + 0.25
+    beta = -math.radians(8.0) + yaw * 1.57 / v
+    good = ctrl.step(sensors(yaw, beta, v, 60.0))
+    bad = ctrl.step(sensors(math.nan, beta, v, 60.0))
+    assert bad.fallback and bad.p_bar == good.p_bar and bad.diag["bad_inputs"] == 1.0
+    assert bad.diag["ipopt_failures"] == 0.0
+
+
 def test_period_is_the_sampling_time(ocp):
     assert ImplicitNmpc(CFG, ocp=ocp).period_s == 0.02
