@@ -88,6 +88,9 @@ class OcpSolution:
     xp: np.ndarray
     z: np.ndarray
     u0: np.ndarray  # forces applied at t_k: FL, FR, RL, RR (N, <= 0)
+    # Multipliers in CasADi's convention: positive where an upper bound is active,
+    # negative where a lower bound is active, 0 for inactive rows (equalities: free sign).
+    # lam_z is in the units of z (IPOPT's scaled multipliers are mapped back).
     lam_g: np.ndarray  # multipliers of g
     lam_z: np.ndarray  # multipliers of the simple bounds on z
     cost: float

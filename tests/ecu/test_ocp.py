@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -150,3 +151,17 @@ def test_bad_parameters_are_clear_errors(ocp):
         ocp.solve([0.0, 0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="finite"):
         ocp.solve([math.nan, 0.0, 20.0, 0.0])
+
+
+def test_multipliers_satisfy_kkt_in_si_units(ocp):
+    # The explicit synthesis uses lam_g, lam_z with cost_expr and g_expr in SI units:
+    # grad V + J_g^T lam_g + lam_z = 0 at the solution, with CasADi's sign convention.
+    outputs = [ca.gradient(ocp.cost_expr, ocp.z_sym), ca.jacobian(ocp.g_expr, ocp.z_sym)]
+    jac = ca.Function("J", [ocp.z_sym, ocp.p_sym], outputs)
+    for xp in POINTS[:3]:
+        sol = ocp.solve(xp)
+        grad, jg = jac(sol.z, xp)
+        residual = np.asarray(grad).ravel() + np.asarray(jg).T @ sol.lam_g + sol.lam_z
+        assert np.abs(residual).max() < 1e-8 * max(1.0, float(np.abs(np.asarray(grad)).max()))
+        at_lower = np.isclose(sol.z, ocp.lbz) & np.isfinite(ocp.lbz)
+        assert np.all(sol.lam_z[at_lower] <= 0.0)
