@@ -196,9 +196,21 @@ def _cell(value: float | None, fmt: str) -> str:
     return "–" if value is None else format(value, fmt)
 
 
+def _distinct_labels(outputs: list[SeriesOutput]) -> list[SeriesOutput]:
+    """Outputs of the same controller (e.g. two passive series) are told apart by their directory."""
+    labels = [o.label for o in outputs]
+    return [
+        SeriesOutput(f"{o.label} ({o.directory.name})", o.directory, o.summary)
+        if labels.count(o.label) > 1
+        else o
+        for o in outputs
+    ]
+
+
 def write_report(primary: SeriesOutput, compare: list[SeriesOutput] | None = None) -> Path:
     """All plots into ``primary.directory/plots`` and ``report.html`` linking them; returns its path."""
-    outputs = [primary, *(compare or [])]
+    outputs = _distinct_labels([primary, *(compare or [])])
+    primary, compare = outputs[0], outputs[1:]
     out = primary.directory
     plots = out / "plots"
     plots.mkdir(parents=True, exist_ok=True)

@@ -1,8 +1,8 @@
 """``brakehil series``: the whole R13-H test (SIS for A, then the SWD series), with summary and report.
 
 Exit status 0 when the series ran, whatever the car's result: a passive SUV that
-fails R13-H is a result, not an error. Options that are not built yet (a bus
-other than ``none``) are usage errors (exit 2) that name the option.
+fails R13-H is a result, not an error. An option value that is not built (a
+bus, a controller whose block is missing) is a usage error (exit 2) that names it.
 """
 
 from __future__ import annotations

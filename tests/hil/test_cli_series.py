@@ -111,7 +111,8 @@ def test_series_with_amplitudes_and_compare(tmp_path, capsys):
         main(["series", *common, "--amplitudes", "1.5A", "--out", str(second), "--compare", str(first)]) == 0
     )
     page = (second / "report.html").read_text()
-    assert "Compared with: passive" in page
+    assert "Compared with: passive (a)" in page  # same controller: told apart by directory
+    assert "passive (a) J1 / J2 %" in page
     capsys.readouterr()
 
 
