@@ -70,7 +70,7 @@ def hil_loop(
     expected = set(marker.args) if marker else set()
     with loop:
         yield loop
-    lost = {r.index: {k: v for k, v in r.lost_frames.items() if v} for r in loop.runs}
+    lost = {r.index: {k: v for k, v in r.lost_frames.items() if v > 0} for r in loop.runs}
     lost = {k: v for k, v in lost.items() if v}
     assert not lost, f"recording lost frames (run: message -> sent - recorded): {lost}"
     unexpected = {
