@@ -14,7 +14,7 @@ from pathlib import Path
 
 from hil import controllers, settings
 from hil.cli import UsageError
-from hil.r13h import DIRECTIONS, parse_amplitude
+from hil.r13h import DIRECTIONS, MetricsError, parse_amplitude
 from hil.report import SeriesOutput, write_report
 from hil.series import BUSES, MODES, LoopUnavailable, SeriesResult, format_table, run_series, write_outputs
 from hil.testconfig import DEFAULT_PATH as TEST_CONFIG
@@ -138,6 +138,10 @@ def execute(args: argparse.Namespace, *, directions: tuple[str, ...], amplitudes
         raise UsageError(str(exc)) from None
     except controllers.ControllerUnavailable as exc:
         raise UsageError(str(exc)) from None
+    except MetricsError as exc:
+        # e.g. a car that never reaches the SIS fit window: the test cannot be run, say why
+        print(f"brakehil {args.subcommand}: the test could not be evaluated: {exc}", file=sys.stderr)
+        return 1
     summary = write_outputs(result, args.out)
     print(format_table(summary))
     print(f"summary: {args.out / 'summary.json'}  (series wall time {result.wall_s:.1f} s)")

@@ -10,6 +10,7 @@ import sys
 import pytest
 
 from hil.cli import main
+from hil.testconfig import DEFAULT_PATH as TEST_CONFIG
 
 SUMMARY_KEYS = {"controller", "bus", "mode", "A_deg", "pass", "runs", "sis"}
 RUN_KEYS = {
@@ -146,3 +147,13 @@ def test_unbuilt_controller_is_a_usage_error(tmp_path, capsys, monkeypatch):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "controller 'explicit' is not available" in err and "Traceback" not in err
+
+
+def test_a_test_that_cannot_be_evaluated_exits_1_with_the_reason(tmp_path, capsys):
+    # a steering ramp that stops at 10 deg never reaches the 0.1-0.375 g fit window of the SIS
+    config = (TEST_CONFIG.read_text()).replace("max_swa_deg: 360.0", "max_swa_deg: 10.0")
+    path = tmp_path / "r13h.yaml"
+    path.write_text(config)
+    assert main(["sim", "--amplitude", "4.0A", "--test-config", str(path), "--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert "could not be evaluated" in err and "reached only" in err and "Traceback" not in err
