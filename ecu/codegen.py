@@ -15,12 +15,17 @@ Layout (all tables ``const``; indices in the smallest integer type that fits):
 - half-planes, deduplicated: ``hp_a[H][4]``, ``hp_b[H]``; a region's row is the
   reference ``(h << 1) | negate``, so a face two neighbouring regions share with
   opposite orientation is stored once (only bit-identical rows are merged);
-- affine laws, deduplicated: ``law_f[L][4][4]``, ``law_g[L][4]``.
+- affine laws, deduplicated: ``law_f[L][4][4]``, ``law_g[L][4]``;
+- layer 2 search trees (``--search auto``, per partition where the worst case beats the
+  sequential search): ``part_bst_root[P]`` (-1: sequential), nodes ``bst_hp`` / ``bst_left`` /
+  ``bst_right`` (child < 0 is ``~leaf``), leaves ``bst_leaf_start`` into ``bst_cand`` (see
+  :class:`_Bst`).
 
-Worst-case operation count: the tree descent visits at most ``depth_max`` nodes
-(one comparison each); the sequential search of a partition evaluates at most the
-sum of its regions' rows (every region rejected only at its last row, the match
-found in the last region); then one affine law (16 multiply-adds + 4 adds).
+Worst-case operation count: the k-d tree descent visits at most ``depth_max`` nodes
+(one comparison each); in a partition searched sequentially at most the sum of its
+regions' rows are evaluated (every region rejected only at its last row, the match
+found in the last one); in a partition with a search tree, the tree's depth plus all
+rows of the largest leaf's candidates; then one affine law (16 multiply-adds + 4 adds).
 """
 
 from __future__ import annotations
@@ -32,6 +37,8 @@ import re
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
+
+import numpy as np
 
 from ecu.explicit import artifact
 
@@ -62,6 +69,9 @@ CONTROLLER_KEYS = (
     "ts_s",
 )
 STORAGE_BYTES = {"float": 4, "double": 8}
+# Layer 2 per partition: "auto" builds a search tree where its worst case beats the sequential
+# search; "sequential" never does.
+SEARCH_MODES = ("auto", "sequential")
 FLOPS_PER_NODE = 1  # one comparison
 FLOPS_PER_ROW = 8  # 4 multiplies, 3 adds, 1 comparison
 FLOPS_LAW = 36  # 4 x (4 multiplies + 4 adds) + 4 saturation comparisons
@@ -271,7 +281,132 @@ def u_tolerance(law: dict) -> float:
     return 0.01 * max(hi - lo for lo, hi in zip(law["u_lo"], law["u_hi"], strict=True))
 
 
-def generate(law: artifact.Law | dict, *, source: str = "law.json", storage: str = "double") -> GeneratedLaw:
+BST_DEPTH_LIMIT = 24  # a partition's search tree is never deeper (fixed loop bound in the C)
+BST_TOL = 1e-9  # a region is on a side of a hyperplane if it extends beyond it by more than this
+
+
+def _region_vertices(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """Vertices of {x in [lo, hi] : a x <= b}, or None if it has no interior (or qhull fails).
+
+    Computed in the unit box (x = lo + (hi - lo) s) so that the speed axis, ~100 times wider
+    than the others, does not skew the Chebyshev centre or qhull's tolerances.
+    """
+    from scipy.optimize import linprog
+    from scipy.spatial import HalfspaceIntersection, QhullError
+
+    w = hi - lo
+    eye = np.eye(N_PARAMS)
+    h_mat = np.vstack([a * w, eye, -eye]) if len(b) else np.vstack([eye, -eye])
+    h_vec = (
+        np.concatenate([b - a @ lo, np.ones(N_PARAMS), np.zeros(N_PARAMS)])
+        if len(b)
+        else np.concatenate([np.ones(N_PARAMS), np.zeros(N_PARAMS)])
+    )
+    norm = np.linalg.norm(h_mat, axis=1)
+    keep = norm > 0.0
+    h_mat, h_vec = h_mat[keep] / norm[keep, None], h_vec[keep] / norm[keep]
+    cheb = linprog(
+        np.r_[np.zeros(N_PARAMS), -1.0],
+        A_ub=np.hstack([h_mat, np.ones((len(h_vec), 1))]),
+        b_ub=h_vec,
+        bounds=[(None, None)] * N_PARAMS + [(0.0, None)],
+        method="highs",
+    )
+    if cheb.status != 0 or cheb.x[-1] < 1e-9:
+        return None
+    try:
+        hs = HalfspaceIntersection(np.hstack([h_mat, -h_vec[:, None]]), cheb.x[:N_PARAMS])
+    except (QhullError, ValueError):
+        return None
+    return lo + w * hs.intersections
+
+
+@dataclass(frozen=True)
+class _Bst:
+    """Binary search tree over one partition's hyperplanes (Tondel, Johansen and Bemporad 2003).
+
+    A node tests one stored half-plane (a x <= b: left); a leaf lists the candidate regions, in
+    stored order, that the C then checks row by row. A region goes to each side of a node's
+    hyperplane into which it extends (by more than BST_TOL, judged by its vertices; a region
+    whose vertices cannot be computed, or that lies in the hyperplane, goes to both). Because the
+    regions tile the partition, the leaf that x reaches always holds a region that contains x.
+    Off the regions' shared faces that region is unique, so the answer equals the sequential
+    search's (and the Python reference's); ON a shared face (a set of measure zero) the tree may
+    return the neighbouring region, which contains x as well and whose law agrees there up to the
+    synthesis's continuity of the local mp-QP solution.
+    """
+
+    hp_ref: list[int]  # per node: (half-plane << 1)
+    left: list[int]  # per node: child node (local index) or ~leaf
+    right: list[int]
+    leaves: list[list[int]]  # per leaf: local region indices, ascending
+    worst: int  # half-planes evaluated in the worst case (node tests + candidate rows)
+    depth: int  # node tests on the longest path
+
+
+def _build_bst(
+    region_ab: list[tuple[np.ndarray, np.ndarray]],
+    region_refs: list[list[int]],
+    hp_rows: list[tuple[float, ...]],
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> _Bst | None:
+    """The search tree for one partition, or None when it would not beat the sequential search."""
+    n = len(region_ab)
+    seq_worst = sum(len(r) for r in region_refs)
+    if n < 3:
+        return None
+    hps = sorted({ref >> 1 for refs in region_refs for ref in refs})
+    if not hps:
+        return None
+    planes = np.array([hp_rows[h] for h in hps])  # (H, 5): a, b
+    lo_side = np.ones((len(hps), n), dtype=bool)  # region r reaches a x <= b
+    hi_side = np.ones((len(hps), n), dtype=bool)  # region r reaches a x >= b
+    for r, (a, b) in enumerate(region_ab):
+        verts = _region_vertices(a, b, lo, hi)
+        if verts is None:
+            continue
+        vals = verts @ planes[:, :N_PARAMS].T - planes[:, N_PARAMS]  # (V, H)
+        below, above = vals.min(axis=0) < -BST_TOL, vals.max(axis=0) > BST_TOL
+        flat = ~below & ~above
+        lo_side[:, r] = below | flat
+        hi_side[:, r] = above | flat
+    rows = np.array([len(r) for r in region_refs])
+    hp_ref, left, right, leaves = [], [], [], []
+    worst = depth_max = 0
+    stack = [(np.arange(n), 0, -1, 0)]  # candidates, depth, parent node, side (0 left, 1 right)
+    while stack:
+        cand, depth, parent, side = stack.pop()
+        best = None
+        if len(cand) > 1 and depth < BST_DEPTH_LIMIT:
+            nl = lo_side[:, cand].sum(axis=1)
+            nr = hi_side[:, cand].sum(axis=1)
+            score = np.maximum(nl, nr) * (4 * n) + (nl + nr)
+            k = int(np.argmin(score))
+            if max(nl[k], nr[k]) < len(cand):
+                best = k
+        if best is None:
+            ref = ~len(leaves)
+            leaves.append(sorted(int(r) for r in cand))
+            worst = max(worst, depth + int(rows[cand].sum()))
+            depth_max = max(depth_max, depth)
+        else:
+            ref = len(hp_ref)
+            hp_ref.append(hps[best] << 1)
+            left.append(0)
+            right.append(0)
+            stack.append((cand[hi_side[best, cand]], depth + 1, ref, 1))
+            stack.append((cand[lo_side[best, cand]], depth + 1, ref, 0))
+        if parent >= 0:
+            (left if side == 0 else right)[parent] = ref
+    if worst >= seq_worst:
+        return None
+    return _Bst(hp_ref, left, right, leaves, worst, depth_max)
+
+
+def generate(
+    law: artifact.Law | dict, *, source: str = "law.json", storage: str = "double", search: str = "auto"
+) -> GeneratedLaw:
     """Build the C tables for ``law`` (a validated :class:`artifact.Law`, or its mapping).
 
     The structural checks below repeat what the C relies on, so that no artifact, however it was
@@ -281,6 +416,8 @@ def generate(law: artifact.Law | dict, *, source: str = "law.json", storage: str
         law = law_mapping(law)
     if storage not in STORAGE_BYTES:
         raise CodegenError(f"storage must be one of {sorted(STORAGE_BYTES)}, got {storage!r}")
+    if search not in SEARCH_MODES:
+        raise CodegenError(f"search must be one of {list(SEARCH_MODES)}, got {search!r}")
     c = _Checker(source)
     _check_law(c, law)
     law_hash = str(c.get(law, "law_hash", ""))
@@ -338,10 +475,22 @@ def generate(law: artifact.Law | dict, *, source: str = "law.json", storage: str
     row_refs: list[int] = []
     region_law: list[int] = []
     rows_worst = rows_per_region_max = regions_per_partition_max = 0
+    part_seq_rows: list[int] = []
+    part_ab: list[list[tuple[np.ndarray, np.ndarray]]] = []
+    part_refs: list[list[list[int]]] = []
+    part_box: list[tuple[np.ndarray, np.ndarray]] = []
     for p, part in enumerate(partitions):
         regions = c.get(part, "regions", f"partitions[{p}].")
         if not isinstance(regions, list) or not regions:
             raise c.fail(f"partitions[{p}].regions", "expected a non-empty list")
+        part_box.append(
+            (
+                np.array(c.floats(c.get(part, "lo", f"partitions[{p}]."), N_PARAMS, f"partitions[{p}].lo")),
+                np.array(c.floats(c.get(part, "hi", f"partitions[{p}]."), N_PARAMS, f"partitions[{p}].hi")),
+            )
+        )
+        part_ab.append([])
+        part_refs.append([])
         part_rows = 0
         for r, reg in enumerate(regions):
             key = f"partitions[{p}].regions[{r}]"
@@ -369,12 +518,46 @@ def generate(law: artifact.Law | dict, *, source: str = "law.json", storage: str
                 law_index[lkey] = len(law_rows)
                 law_rows.append(lkey)
             region_law.append(law_index[lkey])
+            part_ab[-1].append((np.array(a, dtype=float).reshape(len(b), N_PARAMS), np.array(b, dtype=float)))
+            part_refs[-1].append(row_refs[region_row_start[-1] :])
             region_row_start.append(len(row_refs))
             part_rows += len(a)
             rows_per_region_max = max(rows_per_region_max, len(a))
         part_region_start.append(len(region_law))
-        rows_worst = max(rows_worst, part_rows)
+        part_seq_rows.append(part_rows)
         regions_per_partition_max = max(regions_per_partition_max, len(regions))
+
+    # Layer 2 search trees, concatenated; child >= 0: node, child < 0: ~leaf (global indices).
+    part_bst_root: list[int] = []
+    bst_hp: list[int] = []
+    bst_left: list[int] = []
+    bst_right: list[int] = []
+    bst_leaf_start = [0]
+    bst_cand: list[int] = []
+    bst_depth = bst_cands_max = 0
+    for p in range(len(partitions)):
+        bst = None
+        if search == "auto":
+            bst = _build_bst(part_ab[p], part_refs[p], hp_rows, *part_box[p])
+        if bst is None:
+            part_bst_root.append(-1)
+            rows_worst = max(rows_worst, part_seq_rows[p])
+            continue
+        node0, leaf0 = len(bst_hp), len(bst_leaf_start) - 1
+        part_bst_root.append(node0)
+
+        def glob(ref: int, node0: int = node0, leaf0: int = leaf0) -> int:
+            return ref + node0 if ref >= 0 else ~(~ref + leaf0)
+
+        bst_hp.extend(bst.hp_ref)
+        bst_left.extend(glob(v) for v in bst.left)
+        bst_right.extend(glob(v) for v in bst.right)
+        for leaf in bst.leaves:
+            bst_cand.extend(part_region_start[p] + r for r in leaf)
+            bst_leaf_start.append(len(bst_cand))
+            bst_cands_max = max(bst_cands_max, len(leaf))
+        bst_depth = max(bst_depth, bst.depth)
+        rows_worst = max(rows_worst, bst.worst)
 
     ops = OperationCount(
         depth_max=depth_max,
@@ -388,6 +571,13 @@ def generate(law: artifact.Law | dict, *, source: str = "law.json", storage: str
     # Guard the C's bounds: at least one entry per table (C forbids empty arrays).
     hp_rows = hp_rows or [(0.0,) * (N_PARAMS + 1)]
     row_refs_c = row_refs or [0]
+    n_bst_nodes, n_bst_leaves, n_trees = (
+        len(bst_hp),
+        len(bst_leaf_start) - 1,
+        sum(r >= 0 for r in part_bst_root),
+    )
+    bst_hp_c, bst_left_c, bst_right_c = bst_hp or [0], bst_left or [-1], bst_right or [-1]
+    bst_cand_c = bst_cand or [0]
 
     types = {
         "axis": _int_type(tree["axis"]),
@@ -397,6 +587,11 @@ def generate(law: artifact.Law | dict, *, source: str = "law.json", storage: str
         "row": _int_type(region_row_start),
         "ref": _int_type(row_refs_c),
         "law": _int_type(region_law),
+        "bst_root": _int_type(part_bst_root),
+        "bst_child": _int_type(bst_left_c + bst_right_c),
+        "bst_hp": _int_type(bst_hp_c),
+        "bst_leaf": _int_type(bst_leaf_start),
+        "bst_cand": _int_type(bst_cand_c),
     }
     s = STORAGE_BYTES[storage]
     table_bytes = (
@@ -410,11 +605,17 @@ def generate(law: artifact.Law | dict, *, source: str = "law.json", storage: str
         + 4 * N_PARAMS * 8
         + 2 * N_OUTPUTS * 8
         + N_OUTPUTS  # box, half-box, u limits, swap
+        + len(part_bst_root) * _int_size(types["bst_root"])
+        + len(bst_hp_c) * (_int_size(types["bst_hp"]) + 2 * _int_size(types["bst_child"]))
+        + len(bst_leaf_start) * _int_size(types["bst_leaf"])
+        + len(bst_cand_c) * _int_size(types["bst_cand"])
     )
 
     stats_comment = (
         f" *   nodes {n_nodes}, partitions {n_part}, regions {n_reg}, half-planes {n_hp} distinct\n"
         f" *   ({len(row_refs)} row references), affine laws {n_laws} distinct\n"
+        f" *   layer 2: search tree in {n_trees} partitions ({n_bst_nodes} nodes, {n_bst_leaves} leaves), "
+        f"sequential in {n_part - n_trees}\n"
         f" * Worst-case operation count of one evaluation:\n"
         f" *   tree nodes visited     <= {ops.depth_max}\n"
         f" *   half-planes evaluated  <= {ops.rows_worst} "
@@ -458,6 +659,11 @@ def generate(law: artifact.Law | dict, *, source: str = "law.json", storage: str
         ("SYM_AXIS", f"{sym_axis}"),
         ("SYM_NEGATE_MASK", f"0x{negate_mask:02X}u"),
         ("U_TOL_N", _lit(u_tolerance(law))),
+        ("N_BST_NODES", f"{len(bst_hp_c)}u"),
+        ("N_BST_LEAVES", f"{len(bst_leaf_start) - 1}u"),
+        ("N_BST_CANDS", f"{len(bst_cand_c)}u"),
+        ("BST_DEPTH_MAX", f"{bst_depth + 1}u"),
+        ("BST_CANDS_MAX", f"{max(bst_cands_max, 1)}u"),
     ]
     h.append("/* Sizes and worst-case operation counts. */\n")
     h.extend(f"#define ENMPC_{name} ({value})\n" for name, value in defines)
@@ -485,6 +691,17 @@ def generate(law: artifact.Law | dict, *, source: str = "law.json", storage: str
         ("double", "enmpc_u_lo", "[ENMPC_N_OUTPUTS]", "physical control limits (N)"),
         ("double", "enmpc_u_hi", "[ENMPC_N_OUTPUTS]", "physical control limits (N)"),
         ("uint8_t", "enmpc_sym_swap", "[ENMPC_N_OUTPUTS]", "u = u'[swap] in the mirrored half"),
+        (
+            types["bst_root"],
+            "enmpc_part_bst_root",
+            "[ENMPC_N_PARTITIONS]",
+            "search tree root, -1: sequential",
+        ),
+        (types["bst_hp"], "enmpc_bst_hp", "[ENMPC_N_BST_NODES]", "tested half-plane: a.x <= b goes left"),
+        (types["bst_child"], "enmpc_bst_left", "[ENMPC_N_BST_NODES]", "child node, or ~leaf if < 0"),
+        (types["bst_child"], "enmpc_bst_right", "[ENMPC_N_BST_NODES]", "child node, or ~leaf if < 0"),
+        (types["bst_leaf"], "enmpc_bst_leaf_start", "[ENMPC_N_BST_LEAVES + 1u]", "first candidate of a leaf"),
+        (types["bst_cand"], "enmpc_bst_cand", "[ENMPC_N_BST_CANDS]", "candidate regions (global index)"),
         ("uint32_t", "enmpc_table_bytes", "", "bytes of all tables above, as compiled"),
     ]
     h.append("/* The tables (defined in enmpc_law_data.c). */\n")
@@ -569,6 +786,34 @@ def generate(law: artifact.Law | dict, *, source: str = "law.json", storage: str
     src.append(arr("double", "enmpc_u_lo", "[ENMPC_N_OUTPUTS]", [_lit(v) for v in u_lo], 4))
     src.append(arr("double", "enmpc_u_hi", "[ENMPC_N_OUTPUTS]", [_lit(v) for v in u_hi], 4))
     src.append(arr("uint8_t", "enmpc_sym_swap", "[ENMPC_N_OUTPUTS]", [f"{v}u" for v in swap], 4))
+    src.append(
+        arr(
+            types["bst_root"],
+            "enmpc_part_bst_root",
+            "[ENMPC_N_PARTITIONS]",
+            [str(v) for v in part_bst_root],
+            16,
+        )
+    )
+    src.append(arr(types["bst_hp"], "enmpc_bst_hp", "[ENMPC_N_BST_NODES]", [f"{v}u" for v in bst_hp_c], 12))
+    src.append(
+        arr(types["bst_child"], "enmpc_bst_left", "[ENMPC_N_BST_NODES]", [str(v) for v in bst_left_c], 12)
+    )
+    src.append(
+        arr(types["bst_child"], "enmpc_bst_right", "[ENMPC_N_BST_NODES]", [str(v) for v in bst_right_c], 12)
+    )
+    src.append(
+        arr(
+            types["bst_leaf"],
+            "enmpc_bst_leaf_start",
+            "[ENMPC_N_BST_LEAVES + 1u]",
+            [f"{v}u" for v in bst_leaf_start],
+            12,
+        )
+    )
+    src.append(
+        arr(types["bst_cand"], "enmpc_bst_cand", "[ENMPC_N_BST_CANDS]", [f"{v}u" for v in bst_cand_c], 12)
+    )
     sizes = " +\n    ".join(f"sizeof({n})" for _, n, d, _ in decls if d)
     src.append(f"const uint32_t enmpc_table_bytes = (uint32_t)(\n    {sizes});\n")
 
@@ -588,13 +833,13 @@ def generate(law: artifact.Law | dict, *, source: str = "law.json", storage: str
     )
 
 
-def generate_file(law_path: Path, *, storage: str = "double") -> GeneratedLaw:
+def generate_file(law_path: Path, *, storage: str = "double", search: str = "auto") -> GeneratedLaw:
     """Load (and validate) the artifact at ``law_path`` and export it."""
     try:
         law = artifact.load(law_path)
     except artifact.LawError as exc:
         raise CodegenError(str(exc)) from None
-    return generate(law, source=_display(law_path), storage=storage)
+    return generate(law, source=_display(law_path), storage=storage, search=search)
 
 
 def _display(path: Path) -> str:
@@ -619,6 +864,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="default storage type of the tables (default: double)",
     )
     parser.add_argument(
+        "--search",
+        choices=SEARCH_MODES,
+        default="auto",
+        help="layer 2: search trees where they beat the sequential search (auto, default) or never",
+    )
+    parser.add_argument(
         "--check", action="store_true", help="write nothing; exit 1 if the files in --out are not up to date"
     )
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -626,7 +877,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate (or check) the files; print the summary with the worst-case operation count."""
-    gen = generate_file(args.law, storage=args.storage)
+    gen = generate_file(args.law, storage=args.storage, search=args.search)
     if args.check:
         if not gen.is_current(args.out):
             print(

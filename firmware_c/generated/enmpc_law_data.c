@@ -4,11 +4,12 @@
  * Law artifact config_hash: synthetic
  *   nodes 5, partitions 3, regions 6, half-planes 3 distinct
  *   (7 row references), affine laws 5 distinct
+ *   layer 2: search tree in 1 partitions (2 nodes, 3 leaves), sequential in 2
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 3
- *   half-planes evaluated  <= 5 (<= 2 per region, <= 3 regions)
- *   floating-point ops     <= 79
- * Table bytes as stored (double storage): 1200
+ *   half-planes evaluated  <= 4 (<= 2 per region, <= 3 regions)
+ *   floating-point ops     <= 71
+ * Table bytes as stored (double storage): 1216
  */
 #include "enmpc_law_data.h"
 
@@ -103,6 +104,30 @@ const uint8_t enmpc_sym_swap[ENMPC_N_OUTPUTS] = {
     1u, 0u, 3u, 2u
 };
 
+const int8_t enmpc_part_bst_root[ENMPC_N_PARTITIONS] = {
+    -1, -1, 0
+};
+
+const uint8_t enmpc_bst_hp[ENMPC_N_BST_NODES] = {
+    2u, 4u
+};
+
+const int8_t enmpc_bst_left[ENMPC_N_BST_NODES] = {
+    -1, -2
+};
+
+const int8_t enmpc_bst_right[ENMPC_N_BST_NODES] = {
+    1, -3
+};
+
+const uint8_t enmpc_bst_leaf_start[ENMPC_N_BST_LEAVES + 1u] = {
+    0u, 1u, 2u, 3u
+};
+
+const uint8_t enmpc_bst_cand[ENMPC_N_BST_CANDS] = {
+    3u, 4u, 5u
+};
+
 const uint32_t enmpc_table_bytes = (uint32_t)(
     sizeof(enmpc_tree_axis) +
     sizeof(enmpc_tree_split) +
@@ -123,4 +148,10 @@ const uint32_t enmpc_table_bytes = (uint32_t)(
     sizeof(enmpc_half_hi) +
     sizeof(enmpc_u_lo) +
     sizeof(enmpc_u_hi) +
-    sizeof(enmpc_sym_swap));
+    sizeof(enmpc_sym_swap) +
+    sizeof(enmpc_part_bst_root) +
+    sizeof(enmpc_bst_hp) +
+    sizeof(enmpc_bst_left) +
+    sizeof(enmpc_bst_right) +
+    sizeof(enmpc_bst_leaf_start) +
+    sizeof(enmpc_bst_cand));

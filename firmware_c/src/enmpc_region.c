@@ -1,6 +1,13 @@
 /**
  * @file enmpc_region.c
- * @brief Layer 2: critical region inside a partition (sequential search) and its affine law.
+ * @brief Layer 2: critical region inside a partition and its affine law.
+ *
+ * Per partition the generator chose either a sequential search of the regions
+ * in stored order, or (where its worst case is smaller) a binary search tree
+ * over the partition's half-planes (Tondel, Johansen and Bemporad 2003) whose
+ * leaf lists the few candidate regions that may hold x; the candidates are then
+ * checked row by row in stored order. Both return the first region in stored
+ * order that holds x, as the Python reference evaluator does.
  *
  * Half-planes are stored once; a region refers to each of its rows by
  * (index << 1) | negate, so a face shared by two neighbouring regions with
@@ -30,6 +37,105 @@ static int enmpc_row_holds(uint32_t ref, const double x[ENMPC_N_PARAMS])
     return holds;
 }
 
+/** @return 1 if every row of global region @p r holds at x (rows counted in @p rows_p). */
+static int enmpc_region_holds(uint32_t r, const double x[ENMPC_N_PARAMS], uint32_t *rows_p)
+{
+    const uint32_t row_first = (uint32_t)enmpc_region_row_start[r];
+    const uint32_t row_last = (uint32_t)enmpc_region_row_start[r + 1u];
+    int inside = 1;
+    uint32_t k;
+
+    for (k = 0u; k < ENMPC_ROWS_PER_REGION_MAX; k++) {
+        const uint32_t row = row_first + k;
+        if ((row >= row_last) || (row >= ENMPC_N_ROW_REFS)) {
+            break;
+        } else {
+            *rows_p += 1u;
+            if (enmpc_row_holds((uint32_t)enmpc_row_ref[row], x) == 0) {
+                inside = 0;
+                break;
+            } else {
+                /* row holds: next row */
+            }
+        }
+    }
+    return inside;
+}
+
+/** Sequential search of regions [first, last). @return the global region, or -1. */
+static int32_t enmpc_search_sequential(uint32_t first, uint32_t last, const double x[ENMPC_N_PARAMS],
+                                       uint32_t *rows_p)
+{
+    int32_t found = -1;
+    uint32_t i;
+
+    for (i = 0u; i < ENMPC_REGIONS_PER_PARTITION_MAX; i++) {
+        const uint32_t r = first + i;
+        if ((r >= last) || (r >= ENMPC_N_REGIONS)) {
+            break;
+        } else if (enmpc_region_holds(r, x, rows_p) != 0) {
+            found = (int32_t)r;
+            break;
+        } else {
+            /* not in this region: next region */
+        }
+    }
+    return found;
+}
+
+/** Search tree from @p root; candidates must lie in [first, last). @return the global region, or -1. */
+static int32_t enmpc_search_tree(uint32_t root, uint32_t first, uint32_t last, const double x[ENMPC_N_PARAMS],
+                                 uint32_t *rows_p)
+{
+    int32_t found = -1;
+    int32_t leaf = -1;
+    uint32_t node = root;
+    uint32_t step;
+
+    /* Descent: at most ENMPC_BST_DEPTH_MAX tests; children have larger indices than
+     * their parent, so a malformed table ends the loop. */
+    for (step = 0u; step < ENMPC_BST_DEPTH_MAX; step++) {
+        int32_t next;
+        *rows_p += 1u;
+        if (enmpc_row_holds((uint32_t)enmpc_bst_hp[node] & ~1u, x) != 0) {
+            next = (int32_t)enmpc_bst_left[node];
+        } else {
+            next = (int32_t)enmpc_bst_right[node];
+        }
+        if (next < 0) {
+            leaf = -next - 1;
+            break;
+        } else if ((next <= (int32_t)node) || (next >= (int32_t)ENMPC_N_BST_NODES)) {
+            break;
+        } else {
+            node = (uint32_t)next;
+        }
+    }
+    if ((leaf >= 0) && (leaf < (int32_t)ENMPC_N_BST_LEAVES)) {
+        const uint32_t c_first = (uint32_t)enmpc_bst_leaf_start[leaf];
+        const uint32_t c_last = (uint32_t)enmpc_bst_leaf_start[leaf + 1];
+        uint32_t i;
+        for (i = 0u; i < ENMPC_BST_CANDS_MAX; i++) {
+            const uint32_t c = c_first + i;
+            uint32_t r;
+            if ((c >= c_last) || (c >= ENMPC_N_BST_CANDS)) {
+                break;
+            } else {
+                r = (uint32_t)enmpc_bst_cand[c];
+            }
+            if ((r >= first) && (r < last) && (enmpc_region_holds(r, x, rows_p) != 0)) {
+                found = (int32_t)r;
+                break;
+            } else {
+                /* not this candidate */
+            }
+        }
+    } else {
+        found = -1;
+    }
+    return found;
+}
+
 int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], uint32_t *rows_p,
                           uint32_t *law_p)
 {
@@ -38,42 +144,19 @@ int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], uin
     if ((partition >= 0) && (partition < (int32_t)ENMPC_N_PARTITIONS)) {
         const uint32_t first = (uint32_t)enmpc_part_region_start[partition];
         const uint32_t last = (uint32_t)enmpc_part_region_start[partition + 1];
-        uint32_t i;
+        const int32_t root = (int32_t)enmpc_part_bst_root[partition];
+        int32_t r;
 
-        for (i = 0u; i < ENMPC_REGIONS_PER_PARTITION_MAX; i++) {
-            const uint32_t r = first + i;
-            uint32_t row_first;
-            uint32_t row_last;
-            uint32_t k;
-            int inside = 1;
-
-            if ((r >= last) || (r >= ENMPC_N_REGIONS)) {
-                break;
-            } else {
-                row_first = (uint32_t)enmpc_region_row_start[r];
-                row_last = (uint32_t)enmpc_region_row_start[r + 1u];
-            }
-            for (k = 0u; k < ENMPC_ROWS_PER_REGION_MAX; k++) {
-                const uint32_t row = row_first + k;
-                if ((row >= row_last) || (row >= ENMPC_N_ROW_REFS)) {
-                    break;
-                } else {
-                    *rows_p += 1u;
-                    if (enmpc_row_holds((uint32_t)enmpc_row_ref[row], x) == 0) {
-                        inside = 0;
-                        break;
-                    } else {
-                        /* row holds: next row */
-                    }
-                }
-            }
-            if ((inside != 0) && ((uint32_t)enmpc_region_law[r] < ENMPC_N_LAWS)) {
-                *law_p = (uint32_t)enmpc_region_law[r];
-                found = (int32_t)i;
-                break;
-            } else {
-                /* not in this region: next region */
-            }
+        if ((root >= 0) && (root < (int32_t)ENMPC_N_BST_NODES)) {
+            r = enmpc_search_tree((uint32_t)root, first, last, x, rows_p);
+        } else {
+            r = enmpc_search_sequential(first, last, x, rows_p);
+        }
+        if ((r >= 0) && ((uint32_t)enmpc_region_law[r] < ENMPC_N_LAWS)) {
+            *law_p = (uint32_t)enmpc_region_law[r];
+            found = r - (int32_t)first;
+        } else {
+            found = -1;
         }
     } else {
         found = -1;

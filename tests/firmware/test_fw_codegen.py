@@ -60,7 +60,7 @@ def test_indices_are_integer_arrays_in_the_smallest_type():
 
 def test_deduplication_and_operation_count():
     law = random_law(seed=5, depth=4, cuts=3)
-    gen = codegen.generate(law)
+    gen = codegen.generate(law, search="sequential")
     rows = [len(r.b) for p in law.partitions for r in p.regions]
     # every cut is shared by the regions on both sides, with opposite orientation: stored once
     assert gen.n_row_refs == sum(rows)
@@ -70,6 +70,16 @@ def test_deduplication_and_operation_count():
     assert gen.ops.rows_worst == max(sum(len(r.b) for r in p.regions) for p in law.partitions)
     assert gen.ops.regions_per_partition_max == max(len(p.regions) for p in law.partitions)
     assert f"#define ENMPC_ROWS_WORST ({gen.ops.rows_worst}u)" in gen.header
+    assert "search tree in 0 partitions" in gen.header
+
+
+def test_search_trees_cut_the_worst_case():
+    """Regions that are the cells of 3 hyperplanes: the tree needs 3 tests + one region's 3 rows."""
+    law = random_law(seed=5, depth=4, cuts=3)
+    seq, tree = codegen.generate(law, search="sequential"), codegen.generate(law)
+    assert tree.ops.rows_worst == 6 < seq.ops.rows_worst
+    assert "search tree in 16 partitions" in tree.header
+    assert tree.table_bytes > seq.table_bytes  # the trees cost some memory
 
 
 @pytest.mark.parametrize("storage", ["double", "float"])

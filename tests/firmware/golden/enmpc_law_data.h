@@ -4,11 +4,12 @@
  * Law artifact config_hash: synthetic
  *   nodes 5, partitions 3, regions 6, half-planes 3 distinct
  *   (7 row references), affine laws 5 distinct
+ *   layer 2: search tree in 1 partitions (2 nodes, 3 leaves), sequential in 2
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 3
- *   half-planes evaluated  <= 5 (<= 2 per region, <= 3 regions)
- *   floating-point ops     <= 79
- * Table bytes as stored (double storage): 1200
+ *   half-planes evaluated  <= 4 (<= 2 per region, <= 3 regions)
+ *   floating-point ops     <= 71
+ * Table bytes as stored (double storage): 1216
  */
 #ifndef ENMPC_LAW_DATA_H
 #define ENMPC_LAW_DATA_H
@@ -39,13 +40,18 @@ typedef double enmpc_store_t;
 #define ENMPC_N_ROW_REFS (7u)
 #define ENMPC_N_LAWS (5u)
 #define ENMPC_DEPTH_MAX (3u)
-#define ENMPC_ROWS_WORST (5u)
+#define ENMPC_ROWS_WORST (4u)
 #define ENMPC_ROWS_PER_REGION_MAX (2u)
 #define ENMPC_REGIONS_PER_PARTITION_MAX (3u)
-#define ENMPC_FLOPS_WORST (79u)
+#define ENMPC_FLOPS_WORST (71u)
 #define ENMPC_SYM_AXIS (0)
 #define ENMPC_SYM_NEGATE_MASK (0x0Bu)
 #define ENMPC_U_TOL_N (71.02702702702703)
+#define ENMPC_N_BST_NODES (2u)
+#define ENMPC_N_BST_LEAVES (3u)
+#define ENMPC_N_BST_CANDS (3u)
+#define ENMPC_BST_DEPTH_MAX (3u)
+#define ENMPC_BST_CANDS_MAX (1u)
 
 /* Controller constants (from the artifact's "controller" block, SI). */
 #define ENMPC_CTRL_M_KG (1962.0)
@@ -88,6 +94,12 @@ extern const double enmpc_half_hi[ENMPC_N_PARAMS]; /**< explored half of the box
 extern const double enmpc_u_lo[ENMPC_N_OUTPUTS]; /**< physical control limits (N) */
 extern const double enmpc_u_hi[ENMPC_N_OUTPUTS]; /**< physical control limits (N) */
 extern const uint8_t enmpc_sym_swap[ENMPC_N_OUTPUTS]; /**< u = u'[swap] in the mirrored half */
+extern const int8_t enmpc_part_bst_root[ENMPC_N_PARTITIONS]; /**< search tree root, -1: sequential */
+extern const uint8_t enmpc_bst_hp[ENMPC_N_BST_NODES]; /**< tested half-plane: a.x <= b goes left */
+extern const int8_t enmpc_bst_left[ENMPC_N_BST_NODES]; /**< child node, or ~leaf if < 0 */
+extern const int8_t enmpc_bst_right[ENMPC_N_BST_NODES]; /**< child node, or ~leaf if < 0 */
+extern const uint8_t enmpc_bst_leaf_start[ENMPC_N_BST_LEAVES + 1u]; /**< first candidate of a leaf */
+extern const uint8_t enmpc_bst_cand[ENMPC_N_BST_CANDS]; /**< candidate regions (global index) */
 extern const uint32_t enmpc_table_bytes; /**< bytes of all tables above, as compiled */
 
 #endif /* ENMPC_LAW_DATA_H */
