@@ -96,6 +96,26 @@ def plot_run(path: Path, name: str, outputs: list[SeriesOutput]) -> None:
             if np.any(np.isfinite(bound)):
                 ax_yaw.plot(t, ref + bound, color=c, ls="-.", lw=0.8, label=f"{lbl} ref ± e_max")
                 ax_yaw.plot(t, ref - bound, color=c, ls="-.", lw=0.8)
+        metrics = run.get("metrics")
+        if k == 0 and metrics:
+            # where the criteria are read: T0 (COS), T0 + 1 s (J1), T0 + 1.75 s (J2), and the peak
+            t0 = metrics["t0_s"]
+            for at, name_ in ((t0, "T0"), (t0 + 1.0, "J1"), (t0 + 1.75, "J2")):
+                ax_yaw.axvline(at, color="grey", ls=":", lw=0.8)
+                ax_yaw.annotate(
+                    name_,
+                    (at, 0.97),
+                    xycoords=("data", "axes fraction"),
+                    fontsize=7,
+                    ha="left",
+                    va="top",
+                    color="grey",
+                )
+            if metrics.get("yaw_rate_peak_s") is not None:
+                peak = -metrics["direction_sign"] * metrics["yaw_rate_peak_dps"]
+                ax_yaw.plot(
+                    [metrics["yaw_rate_peak_s"]], [peak], "v", color=c, ms=6, label=f"{lbl} first peak"
+                )
         ax_beta.plot(t, np.degrees(ts.beta_rad), color=c, label=lbl)
         ax_ar.plot(t, np.degrees(ts.alpha_r_rad), color=c, label=lbl)
         for i, w in enumerate(WHEELS):
@@ -127,7 +147,8 @@ def plot_run(path: Path, name: str, outputs: list[SeriesOutput]) -> None:
     ax_p.plot([], [], color="grey", lw=0.8, ls="--", label="requested")
     ax_p.legend(fontsize=7, loc="best", ncol=2)
     fig.suptitle(f"{name}   " + " | ".join(title), fontsize=10)
-    fig.tight_layout()
+    # fixed margins: tight_layout would cost a third of the drawing time, for every run
+    fig.subplots_adjust(left=0.07, right=0.985, bottom=0.06, top=0.95, hspace=0.12, wspace=0.2)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
 
