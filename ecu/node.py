@@ -246,7 +246,7 @@ class EcuNode:
         faults = {name: False for name in FAULT_ORDER}
         for m in self.required:
             self.miss_cycles[m] = 0 if m in snap.fresh else self.miss_cycles[m] + 1
-            if self.miss_cycles[m] >= sup.timeout_cycles or m not in snap.latest:
+            if self.miss_cycles[m] >= sup.timeout_cycles:  # also when never received since the start
                 faults[FAULT_SIGNALS[m]] = True
         timed_out = any(faults[FAULT_SIGNALS[m]] for m in self.required)
         if timed_out:
@@ -268,7 +268,12 @@ class EcuNode:
         overrun = lateness_s * 1e3 + compute_ms > cfg.period_s * 1e3
         faults["ESC_Fault_Overrun"] = overrun
         active = any(v > 0.0 for v in p)
-        mode = MODE_DEGRADED if self.degraded else (MODE_ACTIVE if active else MODE_STANDBY)
+        if self.degraded:
+            mode = MODE_DEGRADED
+        elif sensors is None:
+            mode = MODE_OFF  # initialising: not every sensor message received yet
+        else:
+            mode = MODE_ACTIVE if active else MODE_STANDBY
         self._send(
             tick, p, mode, active, faults, lateness_s, compute_ms, clamp, fallback, overrun, request, snap
         )

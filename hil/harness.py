@@ -48,7 +48,6 @@ from plant.params import DEFAULT_PATH as PLANT_CONFIG
 from plant.params import PlantParams
 
 MODES = ("lockstep", "realtime")
-_CLI = "import sys; from hil.cli import main; sys.exit(main())"
 
 
 class HarnessError(RuntimeError):
@@ -64,7 +63,7 @@ class NodeProcess:
         log_path.parent.mkdir(parents=True, exist_ok=True)
         self._stderr = log_path.open("w")
         self.proc = subprocess.Popen(
-            [sys.executable, "-c", _CLI, *argv],
+            [sys.executable, "-m", f"hil.cli.{argv[0]}", *argv[1:]],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=self._stderr,

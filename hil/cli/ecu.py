@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import sys
 import threading
 from pathlib import Path
 
@@ -71,3 +72,27 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bus.shutdown()
     return 0
+
+
+def main_single(name: str, add: object, argv: list[str] | None = None) -> int:
+    """Run one subcommand without building the whole ``brakehil`` parser.
+
+    The harness starts the node processes this way (``python -m hil.cli.ecu ...``), so a
+    node depends only on its own modules, not on every other subcommand importing.
+    """
+    parser = argparse.ArgumentParser(prog="brakehil")
+    add(parser.add_subparsers(dest="subcommand"))  # type: ignore[operator]
+    args = parser.parse_args([name, *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return int(args.func(args) or 0)
+    except UsageError as exc:
+        parser.exit(2, f"brakehil {name}: error: {exc}\n")
+    except settings.ConfigError as exc:
+        parser.exit(2, f"brakehil {name}: configuration error: {exc}\n")
+    except KeyboardInterrupt:
+        parser.exit(130, "interrupted\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main_single("ecu", add_subparser))

@@ -72,3 +72,11 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bus.shutdown()
     return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    from hil.cli.ecu import main_single
+
+    sys.exit(main_single("plant", add_subparser))
