@@ -15,7 +15,8 @@ Layout (all tables ``const``; indices in the smallest integer type that fits):
 - half-planes, deduplicated: ``hp_a[H][4]``, ``hp_b[H]``; a region's row is the
   reference ``(h << 1) | negate``, so a face two neighbouring regions share with
   opposite orientation is stored once (only bit-identical rows are merged);
-- affine laws, deduplicated: ``law_f[L][4][4]``, ``law_g[L][4]``;
+- affine laws, deduplicated: ``law_rows[L][4]`` index the output rows ``urow_f[K][4]``,
+  ``urow_g[K]`` (u_i = f.x + g), themselves deduplicated across laws;
 - layer 2 search trees (``--search auto``, per partition where the worst case beats the
   sequential search): ``part_bst_root[P]`` (-1: sequential), nodes ``bst_hp`` / ``bst_left`` /
   ``bst_right`` (child < 0 is ``~leaf``), leaves ``bst_leaf_start`` into ``bst_cand`` (see
@@ -568,6 +569,20 @@ def generate(
     )
     n_nodes, n_part, n_reg = len(tree["axis"]), len(partitions), len(region_law)
     n_hp, n_laws = len(hp_rows), len(law_rows)
+    # Output rows (f_i, g_i) deduplicated across laws: a wheel that does not brake (u_i = 0) or
+    # brakes fully (u_i = u_lo) has the same row in many regions.
+    urow_index: dict[tuple[float, ...], int] = {}
+    urows: list[tuple[float, ...]] = []
+    law_row_idx: list[list[int]] = []
+    for lw in law_rows:
+        idx = []
+        for i in range(N_OUTPUTS):
+            row = (*lw[i * N_PARAMS : (i + 1) * N_PARAMS], lw[N_PARAMS * N_OUTPUTS + i])
+            if row not in urow_index:
+                urow_index[row] = len(urows)
+                urows.append(row)
+            idx.append(urow_index[row])
+        law_row_idx.append(idx)
     # Guard the C's bounds: at least one entry per table (C forbids empty arrays).
     hp_rows = hp_rows or [(0.0,) * (N_PARAMS + 1)]
     row_refs_c = row_refs or [0]
@@ -587,6 +602,7 @@ def generate(
         "row": _int_type(region_row_start),
         "ref": _int_type(row_refs_c),
         "law": _int_type(region_law),
+        "urow": _int_type([k for idx in law_row_idx for k in idx]),
         "bst_root": _int_type(part_bst_root),
         "bst_child": _int_type(bst_left_c + bst_right_c),
         "bst_hp": _int_type(bst_hp_c),
@@ -601,7 +617,8 @@ def generate(
         + len(row_refs_c) * _int_size(types["ref"])
         + n_reg * _int_size(types["law"])
         + len(hp_rows) * (N_PARAMS + 1) * s
-        + n_laws * (N_PARAMS + 1) * N_OUTPUTS * s
+        + n_laws * N_OUTPUTS * _int_size(types["urow"])
+        + len(urows) * (N_PARAMS + 1) * s
         + 4 * N_PARAMS * 8
         + 2 * N_OUTPUTS * 8
         + N_OUTPUTS  # box, half-box, u limits, swap
@@ -613,7 +630,8 @@ def generate(
 
     stats_comment = (
         f" *   nodes {n_nodes}, partitions {n_part}, regions {n_reg}, half-planes {n_hp} distinct\n"
-        f" *   ({len(row_refs)} row references), affine laws {n_laws} distinct\n"
+        f" *   ({len(row_refs)} row references), affine laws {n_laws} distinct "
+        f"({len(urows)} distinct output rows)\n"
         f" *   layer 2: search tree in {n_trees} partitions ({n_bst_nodes} nodes, {n_bst_leaves} leaves), "
         f"sequential in {n_part - n_trees}\n"
         f" * Worst-case operation count of one evaluation:\n"
@@ -651,6 +669,7 @@ def generate(
         ("N_HALFPLANES", f"{len(hp_rows)}u"),
         ("N_ROW_REFS", f"{len(row_refs_c)}u"),
         ("N_LAWS", f"{n_laws}u"),
+        ("N_UROWS", f"{len(urows)}u"),
         ("DEPTH_MAX", f"{ops.depth_max}u"),
         ("ROWS_WORST", f"{ops.rows_worst}u"),
         ("ROWS_PER_REGION_MAX", f"{ops.rows_per_region_max}u"),
@@ -682,8 +701,9 @@ def generate(
         (types["law"], "enmpc_region_law", "[ENMPC_N_REGIONS]", "affine law of each region"),
         ("enmpc_store_t", "enmpc_hp_a", "[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS]", "half-plane normals"),
         ("enmpc_store_t", "enmpc_hp_b", "[ENMPC_N_HALFPLANES]", "half-plane offsets: a.x <= b"),
-        ("enmpc_store_t", "enmpc_law_f", "[ENMPC_N_LAWS][ENMPC_N_OUTPUTS][ENMPC_N_PARAMS]", "u = F x + g"),
-        ("enmpc_store_t", "enmpc_law_g", "[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]", "u = F x + g"),
+        (types["urow"], "enmpc_law_rows", "[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]", "output rows of each law"),
+        ("enmpc_store_t", "enmpc_urow_f", "[ENMPC_N_UROWS][ENMPC_N_PARAMS]", "u_i = f.x + g"),
+        ("enmpc_store_t", "enmpc_urow_g", "[ENMPC_N_UROWS]", "u_i = f.x + g"),
         ("double", "enmpc_box_lo", "[ENMPC_N_PARAMS]", "full parameter box"),
         ("double", "enmpc_box_hi", "[ENMPC_N_PARAMS]", "full parameter box"),
         ("double", "enmpc_half_lo", "[ENMPC_N_PARAMS]", "explored half of the box"),
@@ -756,26 +776,23 @@ def generate(
     src.append(
         arr("enmpc_store_t", "enmpc_hp_b", "[ENMPC_N_HALFPLANES]", [_lit(r[N_PARAMS]) for r in hp_rows], 4)
     )
-    law_body = []
-    for lw in law_rows:
-        inner = ", ".join(
-            "{" + ", ".join(_lit(v) for v in lw[i * N_PARAMS : (i + 1) * N_PARAMS]) + "}"
-            for i in range(N_OUTPUTS)
-        )
-        law_body.append("    {" + inner + "}")
     src.append(
-        "const enmpc_store_t enmpc_law_f[ENMPC_N_LAWS][ENMPC_N_OUTPUTS][ENMPC_N_PARAMS] = {\n"
-        + ",\n".join(law_body)
-        + "\n};\n\n"
+        nested(
+            types["urow"],
+            "enmpc_law_rows",
+            "[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]",
+            [[f"{k}u" for k in idx] for idx in law_row_idx],
+        )
     )
     src.append(
         nested(
             "enmpc_store_t",
-            "enmpc_law_g",
-            "[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]",
-            [[_lit(v) for v in lw[N_PARAMS * N_OUTPUTS :]] for lw in law_rows],
+            "enmpc_urow_f",
+            "[ENMPC_N_UROWS][ENMPC_N_PARAMS]",
+            [[_lit(v) for v in row[:N_PARAMS]] for row in urows],
         )
     )
+    src.append(arr("enmpc_store_t", "enmpc_urow_g", "[ENMPC_N_UROWS]", [_lit(r[N_PARAMS]) for r in urows], 4))
     for name, values in (
         ("enmpc_box_lo", box_lo),
         ("enmpc_box_hi", box_hi),

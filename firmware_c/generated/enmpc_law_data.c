@@ -3,13 +3,13 @@
  * Regenerate: brakehil codegen  (or: python -m ecu.codegen)
  * Law artifact config_hash: synthetic
  *   nodes 5, partitions 3, regions 6, half-planes 3 distinct
- *   (7 row references), affine laws 5 distinct
+ *   (7 row references), affine laws 5 distinct (17 distinct output rows)
  *   layer 2: search tree in 1 partitions (2 nodes, 3 leaves), sequential in 2
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 3
  *   half-planes evaluated  <= 4 (<= 2 per region, <= 3 regions)
  *   floating-point ops     <= 71
- * Table bytes as stored (double storage): 1216
+ * Table bytes as stored (double storage): 1116
  */
 #include "enmpc_law_data.h"
 
@@ -60,20 +60,40 @@ const enmpc_store_t enmpc_hp_b[ENMPC_N_HALFPLANES] = {
     0.1414213562373095, 0.0, 0.05
 };
 
-const enmpc_store_t enmpc_law_f[ENMPC_N_LAWS][ENMPC_N_OUTPUTS][ENMPC_N_PARAMS] = {
-    {{0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, 0.0, 0.0}},
-    {{0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, 0.0, 0.0}},
-    {{-2000.0, 500.0, -10.0, 100.0}, {-4000.0, 0.0, -20.0, 0.0}, {-1000.0, 200.0, 0.0, 50.0}, {-3000.0, -800.0, -5.0, 0.0}},
-    {{-4500.0, 150.0, -22.5, 450.0}, {-1500.0, 0.0, -37.5, 0.0}, {-750.0, 600.0, 0.0, 90.0}, {-3750.0, -900.0, -12.0, 0.0}},
-    {{-9000.0, 300.0, -45.0, 900.0}, {-3000.0, 0.0, -75.0, 0.0}, {-1500.0, 1200.0, 0.0, 180.0}, {-7500.0, -1800.0, -24.0, 0.0}}
+const uint8_t enmpc_law_rows[ENMPC_N_LAWS][ENMPC_N_OUTPUTS] = {
+    {0u, 0u, 0u, 0u},
+    {1u, 2u, 3u, 4u},
+    {5u, 6u, 7u, 8u},
+    {9u, 10u, 11u, 12u},
+    {13u, 14u, 15u, 16u}
 };
 
-const enmpc_store_t enmpc_law_g[ENMPC_N_LAWS][ENMPC_N_OUTPUTS] = {
+const enmpc_store_t enmpc_urow_f[ENMPC_N_UROWS][ENMPC_N_PARAMS] = {
     {0.0, 0.0, 0.0, 0.0},
-    {-10.0, -20.0, -5.0, -15.0},
-    {-100.0, -300.0, -50.0, -400.0},
-    {-150.0, -450.0, -75.0, -600.0},
-    {-200.0, -500.0, -125.0, -650.0}
+    {0.0, 0.0, 0.0, 0.0},
+    {0.0, 0.0, 0.0, 0.0},
+    {0.0, 0.0, 0.0, 0.0},
+    {0.0, 0.0, 0.0, 0.0},
+    {-2000.0, 500.0, -10.0, 100.0},
+    {-4000.0, 0.0, -20.0, 0.0},
+    {-1000.0, 200.0, 0.0, 50.0},
+    {-3000.0, -800.0, -5.0, 0.0},
+    {-4500.0, 150.0, -22.5, 450.0},
+    {-1500.0, 0.0, -37.5, 0.0},
+    {-750.0, 600.0, 0.0, 90.0},
+    {-3750.0, -900.0, -12.0, 0.0},
+    {-9000.0, 300.0, -45.0, 900.0},
+    {-3000.0, 0.0, -75.0, 0.0},
+    {-1500.0, 1200.0, 0.0, 180.0},
+    {-7500.0, -1800.0, -24.0, 0.0}
+};
+
+const enmpc_store_t enmpc_urow_g[ENMPC_N_UROWS] = {
+    0.0, -10.0, -20.0, -5.0,
+    -15.0, -100.0, -300.0, -50.0,
+    -400.0, -150.0, -450.0, -75.0,
+    -600.0, -200.0, -500.0, -125.0,
+    -650.0
 };
 
 const double enmpc_box_lo[ENMPC_N_PARAMS] = {
@@ -140,8 +160,9 @@ const uint32_t enmpc_table_bytes = (uint32_t)(
     sizeof(enmpc_region_law) +
     sizeof(enmpc_hp_a) +
     sizeof(enmpc_hp_b) +
-    sizeof(enmpc_law_f) +
-    sizeof(enmpc_law_g) +
+    sizeof(enmpc_law_rows) +
+    sizeof(enmpc_urow_f) +
+    sizeof(enmpc_urow_g) +
     sizeof(enmpc_box_lo) +
     sizeof(enmpc_box_hi) +
     sizeof(enmpc_half_lo) +

@@ -13,6 +13,8 @@
  * (index << 1) | negate, so a face shared by two neighbouring regions with
  * opposite orientation is stored only once.
  */
+#include <math.h>
+
 #include "enmpc_internal.h"
 
 /** Test one row reference at x. @return 1 if a.x <= b + tol for the (possibly negated) row. */
@@ -169,8 +171,13 @@ void enmpc_affine_eval(uint32_t law, const double x[ENMPC_N_PARAMS], double u[EN
     uint32_t i;
 
     for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
-        const enmpc_store_t *f_p = enmpc_law_f[law][i];
-        u[i] = ((double)f_p[0] * x[0]) + ((double)f_p[1] * x[1]) + ((double)f_p[2] * x[2])
-               + ((double)f_p[3] * x[3]) + (double)enmpc_law_g[law][i];
+        const uint32_t k = (uint32_t)enmpc_law_rows[law][i];
+        if (k < ENMPC_N_UROWS) {
+            const enmpc_store_t *f_p = enmpc_urow_f[k];
+            u[i] = ((double)f_p[0] * x[0]) + ((double)f_p[1] * x[1]) + ((double)f_p[2] * x[2])
+                   + ((double)f_p[3] * x[3]) + (double)enmpc_urow_g[k];
+        } else {
+            u[i] = NAN; /* malformed table: layer 3 rejects a non-finite control */
+        }
     }
 }

@@ -3,13 +3,13 @@
  * Regenerate: brakehil codegen  (or: python -m ecu.codegen)
  * Law artifact config_hash: synthetic
  *   nodes 5, partitions 3, regions 6, half-planes 3 distinct
- *   (7 row references), affine laws 5 distinct
+ *   (7 row references), affine laws 5 distinct (17 distinct output rows)
  *   layer 2: search tree in 1 partitions (2 nodes, 3 leaves), sequential in 2
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 3
  *   half-planes evaluated  <= 4 (<= 2 per region, <= 3 regions)
  *   floating-point ops     <= 71
- * Table bytes as stored (double storage): 1216
+ * Table bytes as stored (double storage): 1116
  */
 #ifndef ENMPC_LAW_DATA_H
 #define ENMPC_LAW_DATA_H
@@ -39,6 +39,7 @@ typedef double enmpc_store_t;
 #define ENMPC_N_HALFPLANES (3u)
 #define ENMPC_N_ROW_REFS (7u)
 #define ENMPC_N_LAWS (5u)
+#define ENMPC_N_UROWS (17u)
 #define ENMPC_DEPTH_MAX (3u)
 #define ENMPC_ROWS_WORST (4u)
 #define ENMPC_ROWS_PER_REGION_MAX (2u)
@@ -85,8 +86,9 @@ extern const uint8_t enmpc_row_ref[ENMPC_N_ROW_REFS]; /**< (half-plane << 1) | n
 extern const uint8_t enmpc_region_law[ENMPC_N_REGIONS]; /**< affine law of each region */
 extern const enmpc_store_t enmpc_hp_a[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS]; /**< half-plane normals */
 extern const enmpc_store_t enmpc_hp_b[ENMPC_N_HALFPLANES]; /**< half-plane offsets: a.x <= b */
-extern const enmpc_store_t enmpc_law_f[ENMPC_N_LAWS][ENMPC_N_OUTPUTS][ENMPC_N_PARAMS]; /**< u = F x + g */
-extern const enmpc_store_t enmpc_law_g[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]; /**< u = F x + g */
+extern const uint8_t enmpc_law_rows[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]; /**< output rows of each law */
+extern const enmpc_store_t enmpc_urow_f[ENMPC_N_UROWS][ENMPC_N_PARAMS]; /**< u_i = f.x + g */
+extern const enmpc_store_t enmpc_urow_g[ENMPC_N_UROWS]; /**< u_i = f.x + g */
 extern const double enmpc_box_lo[ENMPC_N_PARAMS]; /**< full parameter box */
 extern const double enmpc_box_hi[ENMPC_N_PARAMS]; /**< full parameter box */
 extern const double enmpc_half_lo[ENMPC_N_PARAMS]; /**< explored half of the box */
