@@ -97,7 +97,9 @@ def test_injected_corrupt_frame_is_counted_and_declared(hil_loop: BusLoop, hil_b
     codec = Codec()
 
     def inject() -> None:
-        time.sleep(0.5)
+        deadline = time.monotonic() + 60.0
+        while len(hil_loop.memory.frames) < 200 and time.monotonic() < deadline:  # the run is under way
+            time.sleep(0.005)
         f = codec.encode("VEH_Steering", {"VEH_SWA": 0.0, "VEH_SWA_Rate": 0.0})
         f.data = bytearray([f.data[0] ^ 0x5A, *f.data[1:]])
         hil_bus.send(f)
