@@ -8,7 +8,7 @@ OUT ?= out/hil
 # Debian packages the project needs (installed only when missing).
 DEB_PACKAGES := gcc make
 
-.PHONY: setup deb venv firmware test test-slow hil lint clean
+.PHONY: setup deb venv firmware test test-slow test-vcan hil lint clean
 
 setup: deb venv firmware
 
@@ -36,6 +36,11 @@ test: setup
 
 test-slow: setup
 	$(PY) -m pytest -q -m slow
+
+# The vcan suite on a real vcan0: natively where the kernel has vcan, else in a QEMU guest (tools/vcan-vm).
+# --confcutdir keeps the suite's start-up light (the emulated CPU imports slowly).
+test-vcan: setup
+	tools/vcan-vm -- $(PY) -m pytest -q -p no:hypothesispytest --confcutdir=tests/vcan -m vcan tests/vcan
 
 hil: setup
 	$(BRAKEHIL) series --controller passive --bus none --out $(OUT)
