@@ -64,6 +64,8 @@ def test_loop_ticks_the_controller_at_its_period_with_zero_order_hold(plant_para
     # recorded at 100 Hz, from t = 0 through the whole span
     np.testing.assert_allclose(np.diff(ts.t_s), 0.01, atol=1e-9)
     assert ts.t_s[0] == 0.0 and ts.t_s[-1] == pytest.approx(profile.duration_s, abs=0.011)
+    # the steering over each 1 ms input step is the profile at the step's midpoint
+    np.testing.assert_allclose(ts.swa_rad[1:], profile.swa_rad(ts.t_s[1:] - 0.0005), atol=1e-12)
     # requests change only at ticks: the samples at 10 ms between two ticks hold the earlier value
     fl = ts.p_req_bar[:, 0]
     assert np.all(fl[1:-1:2] == fl[0:-2:2])
