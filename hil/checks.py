@@ -312,9 +312,7 @@ def _timing(decoded, limits: CheckLimits, codec: Codec, mode: str | None):
     periods: list[float] = []
     if mode == "realtime":
         ks = sorted(req_of_tick)
-        periods = [
-            (req_of_tick[b] - req_of_tick[a]) * 1e3 for a, b in itertools.pairwise(ks) if b == a + 1
-        ]
+        periods = [(req_of_tick[b] - req_of_tick[a]) * 1e3 for a, b in itertools.pairwise(ks) if b == a + 1]
     jitter = [abs(p - period_ms) for p in periods]
     t_req = {
         k: k * limits.period_s + ((req_of_tick[k] - clocks[k]) if mode == "realtime" and k in clocks else 0.0)
@@ -528,3 +526,102 @@ def summarize(checks: list[RunCheck]) -> dict:
     pressure["identified_tau_ms"] = {"min": min(taus), "max": max(taus)} if taus else None
     pressure["pass"] = all(c.pressure.passed for c in checks)
     return {"timing": timing, "pressure_checks": pressure}
+
+
+# -- report section ------------------------------------------------------------------------
+def save_timing_samples(path: Path, checks: list[RunCheck]) -> None:
+    """Per-tick latency and period jitter of every run (for the report's histograms)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(
+        path,
+        latency_ms=np.array([v for c in checks for v in c.timing.latency_ms], dtype=float),
+        jitter_ms=np.array([v for c in checks for v in c.timing.jitter_ms], dtype=float),
+    )
+
+
+def report_section(directory: Path, summary: dict) -> str:
+    """HTML for report.html: timing histograms and the table of checks ('' for an in-process series).
+
+    Draws ``plots/bus_timing.png`` from ``bus/timing.npz`` written by the harness.
+    """
+    if "timing" not in summary or "pressure_checks" not in summary:
+        return ""
+    import html
+
+    from matplotlib.figure import Figure
+
+    esc = html.escape
+    t, p = summary["timing"], summary["pressure_checks"]
+    img = ""
+    samples = Path(directory) / "bus" / "timing.npz"
+    if samples.exists():
+        data = np.load(samples)
+        fig = Figure(figsize=(10, 3.2))
+        for ax, key, title in (
+            (fig.add_subplot(1, 2, 1), "latency_ms", "sensor frame -> request latency"),
+            (fig.add_subplot(1, 2, 2), "jitter_ms", "request period jitter |T - 20 ms|"),
+        ):
+            values = data[key]
+            if values.size:
+                ax.hist(values, bins=60, color="#4477aa")
+                ax.set_yscale("log")
+            else:
+                ax.text(
+                    0.5, 0.5, "not applicable (lockstep)", ha="center", va="center", transform=ax.transAxes
+                )
+            ax.set_title(title, fontsize=9)
+            ax.set_xlabel("ms")
+        fig.subplots_adjust(left=0.06, right=0.98, bottom=0.17, top=0.88, wspace=0.2)
+        (Path(directory) / "plots").mkdir(parents=True, exist_ok=True)
+        fig.savefig(Path(directory) / "plots" / "bus_timing.png", dpi=90)
+        img = '<img src="plots/bus_timing.png" alt="bus timing">'
+
+    def num(v: object, fmt: str) -> str:
+        return "-" if v is None else format(v, fmt)
+
+    timing_rows = "".join(
+        f"<tr><td>{esc(k)}</td><td>{esc(num(t.get(k), f))}</td></tr>"
+        for k, f in (
+            ("ticks", "d"),
+            ("missed_deadlines", "d"),
+            ("latency_ms_p50", ".3f"),
+            ("latency_ms_p99", ".3f"),
+            ("period_jitter_ms_p99", ".3f"),
+            ("counter_breaks", "d"),
+            ("invalid_frames", "d"),
+        )
+    )
+    rec = summary.get("recording", {})
+    check_rows = []
+    for name, c in p.items():
+        if not isinstance(c, dict) or "passed" not in c:
+            continue
+        cls = "fail" if c["failed"] else "ok"
+        check_rows.append(
+            f'<tr><td>{esc(name)}</td><td class="{cls}">{c["passed"]}</td><td>{c["failed"]}</td>'
+            f"<td>{c['not_applicable']}</td></tr>"
+        )
+    ident = ""
+    if p.get("identified_delay_ms"):
+        d, tau = p["identified_delay_ms"], p["identified_tau_ms"]
+        ident = (
+            f"<p>Hydraulic unit identified from the log: delay {d['min']:.0f}-{d['max']:.0f} ms, "
+            f"time constant {tau['min']:.0f}-{tau['max']:.0f} ms.</p>"
+        )
+    est = summary.get("sideslip_estimator", {})
+    est_line = ""
+    if est.get("rms_deg_max") is not None:
+        est_line = (
+            f"<p>On-board sideslip estimator vs plant truth (controller uses: "
+            f"{esc(str(est.get('source_used_by_controller')))}): worst run RMS {est['rms_deg_max']:.2f} deg, "
+            f"max |error| {est['max_abs_deg']:.2f} deg.</p>"
+        )
+    return f"""<h2>Bus: deadlines and brake-pressure checks</h2>
+<p>{esc(str(summary.get("transport", {})))}; recording {esc(str(rec.get("log", "")))}:
+{rec.get("frames_sent", "-")} frames sent, {rec.get("lost_frames", "-")} lost.</p>
+{img}
+<table><tr><th>timing</th><th>value</th></tr>{timing_rows}</table>
+<table><tr><th>pressure check</th><th>runs passed</th><th>failed</th><th>n/a</th></tr>
+{"".join(check_rows)}</table>
+{ident}{est_line}
+"""

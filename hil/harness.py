@@ -39,8 +39,9 @@ from dbc.codec import Codec
 from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
 from hil import settings
-from hil.checks import CheckLimits, RunCheck, check_run, summarize
+from hil.checks import CheckLimits, RunCheck, check_run, save_timing_samples, summarize
 from hil.closedloop import SteeringProfile, StopCondition, Timeseries
+from hil.series import LoopUnavailable
 from plant.interface import Measurement
 from plant.node import DEFAULT_PATH as PLANT_NODE_CONFIG
 from plant.node import TRACE_QUADS, TRACE_SCALARS, PlantNodeConfig
@@ -50,8 +51,10 @@ from plant.params import PlantParams
 MODES = ("lockstep", "realtime")
 
 
-class HarnessError(RuntimeError):
-    """A node process failed or did not answer; the message names it and shows its stderr tail."""
+class HarnessError(LoopUnavailable):
+    """A node process failed or did not answer; the message names it and shows its stderr tail.
+
+    A :class:`hil.series.LoopUnavailable`, so ``brakehil series`` reports it as a clean error."""
 
 
 class NodeProcess:
@@ -194,8 +197,6 @@ class BusLoop:
             self.spec: BusSpec = resolve(bus, channel)
             open_bus(self.spec).shutdown()  # fail here, with the reason, rather than mid-series
         except BusError as exc:
-            from hil.series import LoopUnavailable
-
             raise LoopUnavailable(f"--bus {bus}: {exc}") from None
         self.record_dir = (
             Path(record_dir) if record_dir is not None else Path(tempfile.mkdtemp(prefix="brakehil-"))
@@ -251,6 +252,7 @@ class BusLoop:
     def finish(self) -> dict:
         """Stop the processes, close the recording; the series' bus figures for summary.json."""
         self.close()
+        save_timing_samples(self.work_dir / "timing.npz", [r.check for r in self.runs])
         return self.summary()
 
     def close(self) -> None:

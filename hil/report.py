@@ -24,6 +24,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from hil.checks import report_section
 from hil.closedloop import Timeseries
 
 WHEELS = ("FL", "FR", "RL", "RR")
@@ -314,6 +315,7 @@ Compared with: {esc(", ".join(o.label for o in compare or []) or "none")}.
 <p>Limits: J1 &lt; {s["criteria"].get("J1_max_pct")} %, J2 &lt; {s["criteria"].get("J2_max_pct")} %,
 displacement &ge; {s["criteria"].get("lateral_displacement_min_m")} m for runs &ge;
 {s["criteria"].get("responsiveness_min_A")}A (grey: not required).</p>
+{report_section(out, s)}
 </body></html>
 """
     path = out / "report.html"
