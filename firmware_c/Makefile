@@ -21,6 +21,8 @@ CSTD := -std=c99
 WARN := -Wall -Wextra -Werror -pedantic -Wshadow -Wstrict-prototypes -Wmissing-prototypes
 CPPFLAGS_ALL := -Iinclude -Isrc -I$(GEN_DIR) $(if $(STORAGE),-DENMPC_STORAGE_$(STORAGE))
 SRCS := $(wildcard src/*.c) $(GEN_DIR)/enmpc_law_data.c
+# Only the functions marked ENMPC_API are exported from the shared libraries.
+SHARED := -fvisibility=hidden -DENMPC_SHARED
 HDRS := $(wildcard include/*.h src/*.h) $(GEN_DIR)/enmpc_law_data.h
 
 ARM_CC := arm-none-eabi-gcc
@@ -35,13 +37,13 @@ all: $(BUILD_DIR)/libenmpc.so
 
 $(BUILD_DIR)/libenmpc.so: $(SRCS) $(HDRS) Makefile
 	@mkdir -p $(BUILD_DIR)
-	$(CC) $(CSTD) -O2 $(WARN) -fPIC -shared $(CPPFLAGS_ALL) -o $@ $(SRCS) -lm
+	$(CC) $(CSTD) -O2 $(WARN) -fPIC -shared $(SHARED) $(CPPFLAGS_ALL) -o $@ $(SRCS) -lm
 
 asan: $(BUILD_DIR)/libenmpc_asan.so
 
 $(BUILD_DIR)/libenmpc_asan.so: $(SRCS) $(HDRS) Makefile
 	@mkdir -p $(BUILD_DIR)
-	$(CC) $(CSTD) -O1 -g $(WARN) -fPIC -shared -fsanitize=address,undefined -fno-sanitize-recover=all \
+	$(CC) $(CSTD) -O1 -g $(WARN) -fPIC -shared $(SHARED) -fsanitize=address,undefined -fno-sanitize-recover=all \
 	  -fno-omit-frame-pointer $(CPPFLAGS_ALL) -o $@ $(SRCS) -lm
 
 bench: $(BUILD_DIR)/enmpc_bench

@@ -27,6 +27,14 @@
 extern "C" {
 #endif
 
+/** Marks the functions the shared library exports; everything else is built with
+ *  -fvisibility=hidden (direct calls, no interposition, a small ABI surface). */
+#if defined(ENMPC_SHARED) && defined(__GNUC__)
+#define ENMPC_API __attribute__((visibility("default")))
+#else
+#define ENMPC_API
+#endif
+
 /** Version of the binary interface (struct layouts and function signatures). */
 #define ENMPC_ABI_VERSION (1u)
 
@@ -116,19 +124,19 @@ typedef struct {
 } enmpc_info_t;
 
 /** Hash of the law artifact the tables were generated from (ENMPC_LAW_HASH). */
-const char *enmpc_law_hash(void);
+ENMPC_API const char *enmpc_law_hash(void);
 
 /** Fill @p info_p with the static description of the compiled law.
  *  @param info_p destination
  *  @return 0, or -EINVAL if @p info_p is NULL. */
-int enmpc_info(enmpc_info_t *info_p);
+ENMPC_API int enmpc_info(enmpc_info_t *info_p);
 
 /** Evaluate the explicit law at x_p (layers 1-3, symmetry mapping and clamping).
  *  @param x_p     parameter vector [e, alpha_R, v, delta] (SI)
  *  @param u_prev  previous control, returned when the law cannot be used
  *  @param res_p   result
  *  @return 0, or -EINVAL if a pointer is NULL. Never reads outside the tables. */
-int enmpc_law_evaluate(const double x_p[ENMPC_N_PARAMS], const double u_prev[ENMPC_N_OUTPUTS],
+ENMPC_API int enmpc_law_evaluate(const double x_p[ENMPC_N_PARAMS], const double u_prev[ENMPC_N_OUTPUTS],
                        enmpc_eval_t *res_p);
 
 /** Evaluate the law at @p n points (for tests and benchmarks; no state between points).
@@ -137,25 +145,25 @@ int enmpc_law_evaluate(const double x_p[ENMPC_N_PARAMS], const double u_prev[ENM
  *  @param u_prev   n x ENMPC_N_OUTPUTS previous controls, row-major
  *  @param res_p    n results
  *  @return 0, or -EINVAL if a pointer is NULL. */
-int enmpc_law_evaluate_batch(uint32_t n, const double *x_p, const double *u_prev, enmpc_eval_t *res_p);
+ENMPC_API int enmpc_law_evaluate_batch(uint32_t n, const double *x_p, const double *u_prev, enmpc_eval_t *res_p);
 
 /** References (17)-(19), the yaw rate error and the rear-axle slip angle.
  *  @param in_p    physical signals
  *  @param refs_p  result (NaN fields when the inputs are not finite or v <= 0)
  *  @return 0, or -EINVAL if a pointer is NULL. */
-int enmpc_references(const enmpc_input_t *in_p, enmpc_refs_t *refs_p);
+ENMPC_API int enmpc_references(const enmpc_input_t *in_p, enmpc_refs_t *refs_p);
 
 /** Reset the controller state (zero previous control, zero counters).
  *  @param state_p state
  *  @return 0, or -EINVAL if @p state_p is NULL. */
-int enmpc_init(enmpc_state_t *state_p);
+ENMPC_API int enmpc_init(enmpc_state_t *state_p);
 
 /** One controller tick: signals -> references -> x_p -> law -> forces -> pressures.
  *  @param state_p  controller state (updated)
  *  @param in_p     physical signals
  *  @param out_p    outputs
  *  @return 0, or -EINVAL if a pointer is NULL. */
-int enmpc_step(enmpc_state_t *state_p, const enmpc_input_t *in_p, enmpc_output_t *out_p);
+ENMPC_API int enmpc_step(enmpc_state_t *state_p, const enmpc_input_t *in_p, enmpc_output_t *out_p);
 
 #ifdef __cplusplus
 }
