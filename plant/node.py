@@ -13,10 +13,9 @@ Schedules:
   sensor frames, then HIL_Clock (the test bench's tick), waits for the ECU's
   answer (ESC_Status with that tick, after ESC_BrakeRequest) and only then
   advances simulated time; the run is deterministic.
-- ``realtime``: sensor frames at ``t0 + j * sensor_period`` on the monotonic
-  clock (HIL_Clock every tick as the time reference of the recording); over
-  each sensor period the plant integrates with, at every input step, the
-  request that had arrived by that instant on the wall clock.
+- ``realtime``: input step k at ``t0 + k * input_step`` on the monotonic
+  clock with the request that had arrived by then; sensor frames at their
+  cycle (HIL_Clock every tick as the time reference of the recording).
 
 The harness drives runs with JSON lines on stdin (:func:`serve`). The plant
 never imports ``ecu``.
@@ -260,37 +259,39 @@ class PlantNode:
     def run_realtime(
         self, run: int, swa: np.ndarray, v0_mps: float, t0: float
     ) -> tuple[PlantRunReport, list]:
-        """Sensor slot j at ``t0 + j * sensor_period``; the plant catches up over the elapsed period
-        using, at every input step, the request that had arrived by that step's wall-clock instant."""
+        """Input step k at ``t0 + k * input_step`` on the monotonic clock, with the request that had
+        arrived by that instant; sensor frames (and HIL_Clock at ticks) at the start of their step.
+
+        The state for a sensor instant is integrated one input step ahead (with the requests known
+        by then, as a 1 kHz hydraulic controller would), so the frames leave on time.
+        """
         cfg, dt = self.config, self.config.input_step_s
         m = self._begin(v0_mps)
         rows: list = []
         failsafe = late = 0
         applied = (0.0, 0.0, 0.0, 0.0)
-        n_slots = math.ceil(swa.size / self.sensor_every)
-        k, ri = 0, -1
-        for j in range(n_slots + 1):
-            due = t0 + j * cfg.sensor_period_s
-            _sleep_until(due)
-            if time.monotonic() - due > dt:
-                late += 1
-            # integrate the period that has just elapsed on the wall clock
-            while k < min(j * self.sensor_every, swa.size):
-                wall = t0 + k * dt
-                ri = self.listener.latest_before(wall, ri)
-                arrival, p_req = self.listener.requests[ri] if ri >= 0 else (t0, (0.0, 0.0, 0.0, 0.0))
-                if wall - arrival >= cfg.request_timeout_s:
-                    applied, failsafe = (0.0, 0.0, 0.0, 0.0), failsafe + 1
-                else:
-                    applied = p_req
-                if k % self.record_every == 0:
-                    rows.append(_row(m, applied))
-                m = self.plant.step(PlantInput(float(swa[k]), applied), dt)
-                k += 1
-            if j < n_slots:
+        ri = -1
+        for k in range(swa.size):
+            due = t0 + k * dt
+            if k % self.sensor_every == 0:
+                _sleep_until(due)
+                late += time.monotonic() - due > dt
                 self._send_sensors(m)
-                if (j * self.sensor_every) % self.tick_every == 0:
-                    self._send_clock(j * self.sensor_every // self.tick_every, run)
+                if k % self.tick_every == 0:
+                    self._send_clock(k // self.tick_every, run)
+            else:
+                remaining = due - time.monotonic()
+                if remaining > 0:
+                    time.sleep(remaining)
+            ri = self.listener.latest_before(due, ri)
+            arrival, p_req = self.listener.requests[ri] if ri >= 0 else (t0, (0.0, 0.0, 0.0, 0.0))
+            if due - arrival >= cfg.request_timeout_s:
+                applied, failsafe = (0.0, 0.0, 0.0, 0.0), failsafe + 1
+            else:
+                applied = p_req
+            if k % self.record_every == 0:
+                rows.append(_row(m, applied))
+            m = self.plant.step(PlantInput(float(swa[k]), applied), dt)
         if swa.size % self.record_every == 0:
             rows.append(_row(m, applied))
         ticks = math.ceil(swa.size / self.tick_every)
