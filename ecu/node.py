@@ -233,6 +233,7 @@ class EcuNode:
             self.clock_queue.get_nowait()
         self.miss_cycles = {m: 0 for m in self.required}
         self.healthy_cycles = 0
+        self.timeouts = 0
         self.degraded = False
         self.p_prev: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self.sent = {m: 0 for m in TX_MESSAGES}
@@ -246,6 +247,7 @@ class EcuNode:
         faults = {name: False for name in FAULT_ORDER}
         for m in self.required:
             self.miss_cycles[m] = 0 if m in snap.fresh else self.miss_cycles[m] + 1
+            self.timeouts += self.miss_cycles[m] == sup.timeout_cycles  # one event per timeout
             if self.miss_cycles[m] >= sup.timeout_cycles:  # also when never received since the start
                 faults[FAULT_SIGNALS[m]] = True
         timed_out = any(faults[FAULT_SIGNALS[m]] for m in self.required)
@@ -387,9 +389,7 @@ class EcuNode:
                     "ESC_Rx_CounterErrors": snap.rejected["counter"],
                     "ESC_Rx_LengthErrors": snap.rejected["length"],
                     "ESC_Rx_RangeErrors": snap.rejected["range"],
-                    "ESC_Rx_Timeouts": sum(
-                        1 for v in self.miss_cycles.values() if v == self.config.supervision.timeout_cycles
-                    ),
+                    "ESC_Rx_Timeouts": self.timeouts,
                     "ESC_Rx_UnknownIds": snap.rejected["unknown_id"],
                 },
                 saturate=True,

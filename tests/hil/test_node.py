@@ -205,6 +205,7 @@ class FrameCheckTests:
         assert p[-1] == pytest.approx(max(100.0 - ramp * (len(p) - 1), 0.0))
         status = decode_sent(bus, "ESC_Status")[-1]
         assert status["ESC_Mode"] == MODE_DEGRADED
+        assert decode_sent(bus, "ESC_RxDiag")[-1]["ESC_Rx_Timeouts"] == 1  # one timeout event
         resets = ctrl.resets
         for i in range(SUP.recovery_cycles):
             veh.cycle()
