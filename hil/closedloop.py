@@ -304,7 +304,8 @@ class RunResult:
             "pass": self.passed,
             "max_abs_beta_deg": float(np.degrees(np.max(np.abs(ts.beta_rad)))),
             "max_abs_alpha_r_deg": float(np.degrees(np.max(np.abs(ts.alpha_r_rad)))),
-            "final_speed_kph": float(3.6 * ts.vx_mps[-1]),
+            # Speed over ground: a car that spun round travels backwards (vx < 0), not at a negative speed.
+            "final_speed_kph": float(3.6 * np.hypot(ts.vx_mps[-1], ts.vy_mps[-1])),
             "timeseries": f"runs/{self.name}.csv",
             "all_finite": ts.all_finite(),
             "max_p_req_bar": float(np.max(ts.p_req_bar)),
