@@ -88,7 +88,6 @@ def _ctypes_us(fw: Firmware, points: np.ndarray) -> float:
 
 def _step_us(ctl: FirmwareController, cfg: ControllerConfig, points: np.ndarray) -> float:
     """FirmwareController.step on sensor data whose x_p is each point (inverse transformation)."""
-
     times = []
     for xp in points:
         (beta, yaw), (v, delta) = references.state_from_xp(xp, cfg)
