@@ -22,6 +22,7 @@ SUBCOMMANDS = [
     "ecu",
     "plant",
     "check",
+    "faults",
 ]
 
 

@@ -1,0 +1,83 @@
+"""``brakehil faults --json FILE [--quick]``: the fault campaign, one row per fault class.
+
+Each fault is injected by a gateway between the plant's and the ECU's bus
+segments during a sine-with-dwell run at 5A (udp transport; lockstep where only
+the frame sequence matters, realtime for delay, flood and kill -9). The JSON
+holds per case ``fault, injected, detected, detection_ms, safe_state_ms,
+recovered, unsafe_requests, lost_frames`` and more, and a summary. Exit status 0
+when every fault was detected, nothing unsafe was requested and no frame was
+lost; 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+from hil import controllers
+from hil.cli import UsageError
+from hil.faults.campaign import A_DEG, CASES, run_campaign
+
+
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("faults", help="run the fault-injection campaign", description=__doc__)
+    p.add_argument("--json", type=Path, required=True, metavar="FILE", help="write the results here")
+    p.add_argument("--quick", action="store_true", help="a few fault classes only (for make test)")
+    p.add_argument(
+        "--only", metavar="LIST", help=f"comma-separated cases ({', '.join(c.name for c in CASES)})"
+    )
+    p.add_argument(
+        "--controller",
+        choices=controllers.CONTROLLERS,
+        default="implicit",
+        help="controller of the ECU process (default: implicit NMPC)",
+    )
+    p.add_argument("--a-deg", type=float, default=A_DEG, metavar="DEG", help="steering amplitude A")
+    p.add_argument("--work-dir", type=Path, metavar="DIR", help="recordings and node logs (default: temp)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    only = None
+    if args.only is not None:
+        only = tuple(s.strip() for s in args.only.split(",") if s.strip())
+        unknown = sorted(set(only) - {c.name for c in CASES})
+        if unknown or not only:
+            raise UsageError(f"--only: unknown case(s) {', '.join(unknown) or '(empty list)'}")
+    if not (math.isfinite(args.a_deg) and 0.0 < args.a_deg <= 100.0):
+        raise UsageError(f"--a-deg {args.a_deg}: must be in (0, 100] deg")
+    if args.json.is_dir():
+        raise UsageError(f"--json {args.json}: is a directory")
+    try:
+        controllers.make_controller(args.controller)
+    except controllers.ControllerUnavailable as exc:
+        raise UsageError(f"--controller {args.controller}: {exc}") from None
+    work = args.work_dir or Path(tempfile.mkdtemp(prefix="brakehil-faults-"))
+    result = run_campaign(
+        controller=args.controller,
+        work_dir=work,
+        quick=args.quick,
+        only=only,
+        a_deg=args.a_deg,
+        progress=lambda name: print(f"faults: {name} ...", file=sys.stderr, flush=True),
+    )
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(result.to_json() + "\n")
+    print(f"{'fault':<22}{'det':>4}{'det ms':>8}{'safe ms':>8}{'rec':>5}{'unsafe':>7}{'lost':>5}")
+    for r in result.cases:
+        num = lambda v: "-" if v is None else f"{v:.0f}"  # noqa: E731
+        print(
+            f"{r.fault:<22}{'yes' if r.detected else 'NO':>4}{num(r.detection_ms):>8}"
+            f"{num(r.safe_state_ms):>8}{str(r.recovered)[:5]:>5}{r.unsafe_requests:>7}{r.lost_frames:>5}"
+        )
+    s = result.summary()
+    print(
+        f"{s['detected']}/{s['classes']} detected, worst detection {s['worst_detection_ms']} ms, "
+        f"worst safe state {s['worst_safe_state_ms']} ms, unsafe {s['unsafe_requests']}, "
+        f"lost {s['lost_frames']}; recordings in {work}; results in {args.json}"
+    )
+    ok = not s["not_detected"] and s["unsafe_requests"] == 0 and s["lost_frames"] == 0
+    return 0 if ok else 1

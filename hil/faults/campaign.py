@@ -1,0 +1,898 @@
+"""The fault campaign: every fault class injected into a closed-loop run, the reactions measured.
+
+:class:`FaultLoop` runs the plant and the ECU as OS processes (the harness's
+:class:`hil.harness.NodeProcess`) on two bus segments joined by the
+:class:`hil.faults.injector.Gateway`, and records both segments with python-can
+writers (``plant_side.log``, ``ecu_side.log``, candump ``-L``). Each case is one
+run of a sine with dwell at 5A (faults are injected while the ESC brakes, in the
+dwell), in lockstep where only the sequence matters (deterministic) and in
+realtime where the wall clock does (delay, flood, kill -9).
+
+Per case (:class:`CaseResult`), all from the recordings and the nodes' reports:
+
+- ``detected`` / ``detection_ms``: the first ECU tick at or after the onset whose
+  ESC_Status shows a fault bit or DEGRADED, or whose ESC_RxDiag counters rose
+  (ECU-side faults); for faults on the request path, the hydraulic unit's
+  reaction: a rejected request (counted by the plant) or its request timeout
+  (``failsafe_steps`` > 0; the instant is the last valid request + the timeout).
+  Times are on the run's axis (tick ``k`` at ``k * 20 ms``), onset = the first
+  affected frame.
+- ``safe_state_ms``: degraded mode -> the first request frame with all four
+  pressures 0; fail-safe -> the first actual-pressure frame with every caliper
+  below 0.5 bar; a discarded frame -> the detection itself (control continues
+  on valid data).
+- ``recovered``: the ECU healthy again after the fault (no fault bit, not
+  degraded, to the end of the run); fail-safe ended; after kill -9 of the plant a
+  fresh plant and a clean run.
+- ``unsafe_requests``: request frames sent by the ECU with a pressure above
+  p_max, below 0 or not decodable, plus plant input steps with such a request
+  applied (NaN included); ``ramp_violations``: degraded ticks whose request fell
+  faster than the configured ramp.
+- ``lost_frames``: per segment, what each sender says it sent (plant, ECU,
+  gateway) minus what the recording holds.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import signal
+import socket
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import can
+import numpy as np
+
+from dbc.bus import BusSpec, open_bus, resolve, session_udp_channel
+from dbc.codec import Codec, FrameError
+from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
+from ecu.nodeconfig import NodeConfig
+from hil import settings
+from hil.faults.injector import Fault, Gateway, frame_bits
+from hil.harness import HarnessError, MemoryRecorder, NodeProcess
+from hil.r13h import SwdProfile
+from plant.node import DEFAULT_PATH as PLANT_NODE_CONFIG
+from plant.node import PlantNodeConfig
+from plant.params import DEFAULT_PATH as PLANT_CONFIG
+
+BITRATE_BPS = 500_000  # nominal bitrate of the brakehil bus (a chassis CAN at 500 kbit/s)
+A_DEG = 24.5  # steering amplitude A of the plant's SUV (slowly increasing steer, plant/vehicle.yaml)
+V0_MPS = 80.0 / 3.6
+RELEASED_BAR = 0.5
+FLOOD_ID = 0x001  # an identifier the DBC does not know, with the highest priority: a babbling node
+MODE_STANDBY, MODE_ACTIVE, MODE_DEGRADED = 1, 2, 3
+WHEELS = ("FL", "FR", "RL", "RR")
+RCVBUF_BYTES = 4 << 20
+
+
+def swd_5a(duration_s: float, a_deg: float = A_DEG) -> SwdProfile:
+    """Sine with dwell at 5A, 0.7 Hz, 500 ms dwell, steer from 0.5 s (the dwell is 1.57-2.07 s)."""
+    return SwdProfile(
+        direction="left",
+        amplitude_rad=math.radians(5.0 * a_deg),
+        frequency_hz=0.7,
+        dwell_s=0.5,
+        t_start_s=0.5,
+        duration_s=duration_s,
+    )
+
+
+# -- the cases -----------------------------------------------------------------------------
+T_ON = 1.6  # onset: in the dwell, where the ESC brakes hardest at 5A
+L, R = "lockstep", "realtime"
+CASES: tuple[Fault, ...] = (
+    Fault("drop_random", "drop", L, "discard", T_ON, 0.5, message="VEH_Inertial", share=0.4, seed=11),
+    Fault("drop_burst", "drop", L, "degraded", T_ON, 0.1),
+    Fault("delay", "delay", R, "degraded", T_ON, 0.5, message="VEH_Steering", delay_s=0.1),
+    Fault("duplicate", "duplicate", L, "discard", T_ON, 0.3, message="VEH_WheelSpeeds"),
+    Fault("reorder", "reorder", L, "degraded", T_ON, 0.5, message="VEH_Inertial"),
+    Fault("crc", "crc", L, "degraded", T_ON, 0.5, message="VEH_Steering"),
+    Fault("counter_freeze", "counter_freeze", L, "degraded", T_ON, 0.5, message="VEH_Inertial"),
+    Fault("counter_jump", "counter_jump", L, "discard", T_ON, 0.3, message="VEH_WheelSpeeds"),
+    Fault("length", "length", L, "degraded", T_ON, 0.5, message="VEH_BrakePressure", length=6),
+    Fault("unknown_id", "unknown_id", L, "discard", T_ON, 0.3, message="VEH_Steering", seed=5),
+    Fault("flood", "flood", R, "discard", T_ON, 0.5, load=0.98),
+    Fault("stale", "drop", L, "degraded", T_ON, 0.5, message="VEH_WheelSpeeds"),
+    Fault("stuck", "stuck", L, "none_defined", T_ON, 0.4, message="VEH_Inertial", signal="VEH_YawRate"),
+    Fault(
+        "out_of_range",
+        "raw_value",
+        L,
+        "degraded",
+        T_ON,
+        0.5,
+        message="VEH_Sideslip",
+        signal="VEH_Beta",
+        raw_value=25000,  # 250 deg, DBC range +-180
+    ),
+    Fault(
+        "invalid_value",
+        "raw_value",
+        L,
+        "degraded",
+        T_ON,
+        0.5,
+        message="VEH_Sideslip",
+        signal="VEH_Sideslip_Status",
+        raw_value=2,  # INVALID
+    ),
+    Fault("request_stop", "drop", L, "failsafe", T_ON, 0.2, message="ESC_BrakeRequest"),
+    Fault(
+        "request_out_of_range",
+        "raw_value",
+        L,
+        "failsafe",
+        T_ON,
+        0.2,
+        message="ESC_BrakeRequest",
+        signal="ESC_P_Req_FL",
+        raw_value=4000,  # 400 bar
+    ),
+    Fault("kill_ecu", "kill_ecu", R, "failsafe", T_ON, 0.1),
+    Fault("kill_plant", "kill_plant", R, "degraded", T_ON, 0.1),
+)
+QUICK = ("drop_burst", "crc", "counter_freeze", "unknown_id", "stale", "request_stop")
+RUN_S = {"lockstep": 3.2, "realtime": 3.2, "kill_ecu": 6.0}
+
+
+# -- results -------------------------------------------------------------------------------
+@dataclass
+class CaseResult:
+    fault: str
+    kind: str
+    message: str | None
+    mode: str
+    reaction: str  # the defined reaction it must cause (ecu/SAFETY.md)
+    injected: bool
+    frames_affected: int
+    onset_s: float | None
+    detected: bool
+    detected_by: str
+    detection_ms: float | None
+    safe_state_ms: float | None
+    recovered: bool | None
+    recovery_ms: float | None
+    unsafe_requests: int
+    ramp_violations: int
+    lost_frames: int
+    unaccounted_frames: int
+    false_alarms: int  # ECU ticks with a fault before the onset
+    max_request_bar: float
+    extra: dict = field(default_factory=dict)
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True)
+
+
+@dataclass
+class CampaignResult:
+    controller: str
+    cases: list[CaseResult]
+    baselines: list[CaseResult]  # one fault-free run per mode, before the cases
+    wall_s: float
+
+    def summary(self) -> dict:
+        c = self.cases
+        det = [r.detection_ms for r in c if r.detection_ms is not None]
+        safe = [r.safe_state_ms for r in c if r.safe_state_ms is not None]
+        return {
+            "controller": self.controller,
+            "bitrate_bps": BITRATE_BPS,
+            "classes": len(c),
+            "injected": sum(r.injected for r in c),
+            "detected": sum(r.detected for r in c),
+            "not_detected": [r.fault for r in c if not r.detected],
+            "worst_detection_ms": max(det) if det else None,
+            "worst_safe_state_ms": max(safe) if safe else None,
+            "unsafe_requests": sum(r.unsafe_requests for r in c),
+            "ramp_violations": sum(r.ramp_violations for r in c),
+            "lost_frames": sum(r.lost_frames for r in c),
+            "unaccounted_frames": sum(r.unaccounted_frames for r in c),
+            "false_alarms": sum(r.false_alarms for r in c),
+            "not_recovered": [r.fault for r in c if r.recovered is False],
+            "baseline": [
+                {
+                    "mode": b.extra["mode"],
+                    "false_alarms": b.false_alarms,
+                    "unsafe_requests": b.unsafe_requests,
+                    "lost_frames": b.lost_frames,
+                    "overrun_ticks": b.extra["overrun_ticks"],
+                    "plant_failsafe_steps": b.extra["plant_failsafe_steps"],
+                }
+                for b in self.baselines
+            ],
+            "wall_s": self.wall_s,
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(
+            {"summary": self.summary(), "cases": [json.loads(r.to_json()) for r in self.cases]},
+            indent=2,
+            sort_keys=True,
+        )
+
+
+# -- the loop ------------------------------------------------------------------------------
+def _big_buffer(bus: can.BusABC) -> None:
+    """A 4 MB receive buffer for a recording socket (a flood must not overflow it)."""
+    sock = getattr(getattr(bus, "_multicast", None), "_socket", None)
+    if isinstance(sock, socket.socket):
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+
+
+@dataclass
+class _Segment:
+    """One bus segment as the campaign sees it: a recorder, a candump log and a sender."""
+
+    spec: BusSpec
+    log_path: Path
+
+    def open(self) -> None:
+        self.rec_bus = open_bus(self.spec)
+        _big_buffer(self.rec_bus)
+        self.memory = MemoryRecorder()
+        self.logger = can.Logger(str(self.log_path))
+        self.notifier = can.Notifier(self.rec_bus, [self.logger, self.memory], timeout=0.05)
+
+    def close(self) -> None:
+        self.notifier.stop()
+        self.logger.stop()
+        self.rec_bus.shutdown()
+
+
+class FaultLoop:
+    """Plant and ECU processes on two segments, the gateway between them, both segments recorded."""
+
+    def __init__(self, controller: str, mode: str, work_dir: Path, *, a_deg: float = A_DEG) -> None:
+        self.controller, self.mode, self.a_deg = controller, mode, a_deg
+        self.work_dir = Path(work_dir)
+        base = os.getpid() * 2 + (0 if mode == "lockstep" else 1) * 4 + 7919
+        self.plant_spec = resolve("udp", session_udp_channel(base))
+        self.ecu_spec = resolve("udp", session_udp_channel(base + 2))
+        self.ecu_node = settings.load(NodeConfig, ECU_CONFIG)
+        self.plant_node = settings.load(PlantNodeConfig, PLANT_NODE_CONFIG)
+        self.codec = Codec()
+        self.plant: NodeProcess | None = None
+        self.ecu: NodeProcess | None = None
+        self._restarts = 0
+        self._runs = 0
+
+    # -- processes ------------------------------------------------------------------------
+    def _common(self, spec: BusSpec) -> list[str]:
+        return [*spec.cli_args(), "--mode", self.mode, "--control", "stdio"]
+
+    def _start_ecu(self) -> NodeProcess:
+        self._restarts += 1
+        argv = ["ecu", *self._common(self.ecu_spec), "--controller", self.controller]
+        argv += ["--config", str(ECU_CONFIG)]
+        return NodeProcess("ECU", argv, self.work_dir / f"ecu{self._restarts}.stderr")
+
+    def _start_plant(self) -> NodeProcess:
+        self._restarts += 1
+        argv = [
+            "plant",
+            *self._common(self.plant_spec),
+            "--plant-config",
+            str(PLANT_CONFIG),
+            "--config",
+            str(PLANT_NODE_CONFIG),
+        ]
+        return NodeProcess("plant", argv, self.work_dir / f"plant{self._restarts}.stderr")
+
+    def start(self) -> FaultLoop:
+        self.work_dir.mkdir(parents=True, exist_ok=True)
+        self.plant_side = _Segment(self.plant_spec, self.work_dir / "plant_side.log")
+        self.ecu_side = _Segment(self.ecu_spec, self.work_dir / "ecu_side.log")
+        self.plant_side.open()
+        self.ecu_side.open()
+        self.gw_plant_bus, self.gw_ecu_bus = open_bus(self.plant_spec), open_bus(self.ecu_spec)
+        _big_buffer(self.gw_ecu_bus)
+        self.gateway = Gateway(self.gw_plant_bus, self.gw_ecu_bus, self.codec).start()
+        self.tx_bus = open_bus(self.plant_spec)
+        self.ecu, self.plant = self._start_ecu(), self._start_plant()
+        self.ecu.wait("ready", 120.0)
+        self.plant.wait("ready", 120.0)
+        time.sleep(0.1)  # udp: every socket in its group before the first frame
+        return self
+
+    def close(self) -> None:
+        for node in (self.plant, self.ecu):
+            if node is not None:
+                node.close()
+        self.gateway.stop()
+        for seg in (self.plant_side, self.ecu_side):
+            seg.close()
+        for bus in (self.gw_plant_bus, self.gw_ecu_bus, self.tx_bus):
+            bus.shutdown()
+
+    def __enter__(self) -> FaultLoop:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- one case -------------------------------------------------------------------------
+    def run(self, fault: Fault | None, duration_s: float) -> CaseResult:
+        assert self.plant is not None and self.ecu is not None
+        index = self._runs
+        self._runs += 1
+        dt = self.plant_node.input_step_s
+        n_steps = math.ceil(duration_s / dt - 1e-9)
+        profile = swd_5a(duration_s, self.a_deg)
+        swa = np.asarray(profile.swa_rad((np.arange(n_steps) + 0.5) * dt), dtype=float)
+        prof = self.work_dir / f"run{index:02d}.profile.npy"
+        np.save(prof, swa)
+        plant_trace = self.work_dir / f"run{index:02d}.plant.npz"
+        n_ticks = math.ceil(duration_s / self.ecu_node.period_s - 1e-9)
+        self.gateway.arm(fault)
+        self.plant_side.memory.take()
+        self.ecu_side.memory.take()
+        self._marker(index, start=True)
+        time.sleep(0.02)
+        t0 = time.monotonic() + 0.3
+        wall0 = time.time() - time.monotonic() + t0  # t0 on the recording's (wall) clock
+        run_cmd = {"cmd": "run", "run": index, "t0": t0, "ticks": n_ticks, "trace": None}
+        self.ecu.send(run_cmd)
+        self.ecu.wait("started", 30.0)
+        self.plant.send(
+            {
+                "cmd": "run",
+                "run": index,
+                "profile": str(prof),
+                "v0_mps": V0_MPS,
+                "t0": t0,
+                "trace": str(plant_trace),
+            }
+        )
+        action = _Action(self, fault, t0, run_cmd, duration_s)
+        action.start()
+        plant_report: dict | None = None
+        try:
+            plant_report = self.plant.wait("done", 60.0 + 3.0 * duration_s)["report"]
+        except HarnessError:
+            if fault is None or fault.kind != "kill_plant":
+                raise
+            time.sleep(max(t0 + duration_s - time.monotonic(), 0.0))
+        action.join()
+        self.ecu.send({"cmd": "stop", "wait": True})
+        ecu_report = self.ecu.wait("done", 30.0)["report"]
+        self._marker(index, start=False)
+        frames_p, frames_e = self._drain(plant_report, ecu_report)
+        result = evaluate(
+            fault,
+            mode=self.mode,
+            frames_p=frames_p,
+            frames_e=frames_e,
+            plant_report=plant_report,
+            ecu_report=ecu_report,
+            gateway=self.gateway,
+            action=action,
+            wall0=wall0,
+            duration_s=duration_s,
+            plant_trace=plant_trace if plant_report is not None else None,
+            codec=self.codec,
+            ecu_node=self.ecu_node,
+            plant_node=self.plant_node,
+        )
+        if fault is not None and fault.kind == "kill_plant":
+            self.plant.close()
+            self.plant = self._start_plant()
+            self.plant.wait("ready", 120.0)
+            time.sleep(0.1)
+            check = self.run(None, 1.0)
+            result.recovered = check.false_alarms == 0 and check.lost_frames == 0 and not check.detected
+            result.extra["restart_run"] = {"false_alarms": check.false_alarms, "lost": check.lost_frames}
+        return result
+
+    def _marker(self, index: int, *, start: bool) -> None:
+        self.tx_bus.send(
+            self.codec.encode(
+                "HIL_Run",
+                {"HIL_Run_Index": index, "HIL_Run_State": int(start), "HIL_Run_Mode": int(self.mode == R)},
+            )
+        )
+
+    def _drain(self, plant_report: dict | None, ecu_report: dict, timeout_s: float = 2.0):
+        """Wait for the recorders to hold what the senders sent; then take both segments' frames."""
+        want_p = dict(self.gateway.log.forwarded_to_plant)
+        want_e = dict(self.gateway.log.forwarded_to_ecu)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self.plant_side.memory._lock, self.ecu_side.memory._lock:
+                ok_p = all(self.plant_side.memory.counts.get(i, 0) >= n for i, n in want_p.items())
+                ok_e = all(self.ecu_side.memory.counts.get(i, 0) >= n for i, n in want_e.items())
+            if ok_p and ok_e:
+                break
+            time.sleep(0.01)
+        time.sleep(0.05)
+        return self.plant_side.memory.take()[0], self.ecu_side.memory.take()[0]
+
+
+class _Action(threading.Thread):
+    """What the campaign itself does at the onset: flood the ECU segment, or kill -9 a node."""
+
+    def __init__(self, loop: FaultLoop, fault: Fault | None, t0: float, run_cmd: dict, duration_s: float):
+        super().__init__(daemon=True)
+        self.loop, self.fault, self.t0, self.run_cmd, self.duration_s = loop, fault, t0, run_cmd, duration_s
+        self.onset_s: float | None = None
+        self.end_s: float | None = None
+        self.stop_event = threading.Event()
+        self.killed_pid: int | None = None
+
+    def run(self) -> None:
+        f = self.fault
+        if f is None or f.kind not in ("flood", "kill_ecu", "kill_plant"):
+            return
+        _sleep_until(self.t0 + f.start_s)
+        self.onset_s = time.monotonic() - self.t0
+        loop = self.loop
+        if f.kind == "flood":
+            rate = flood_rate_hz(loop.codec, f.load)
+            loop.gateway.flood(
+                frame_id=FLOOD_ID, rate_hz=rate, until_monotonic=self.t0 + f.end_s, stop=self.stop_event
+            )
+        elif f.kind == "kill_ecu":
+            assert loop.ecu is not None
+            self.killed_pid = loop.ecu.proc.pid
+            os.kill(loop.ecu.proc.pid, signal.SIGKILL)
+            loop.ecu.proc.wait()
+            loop.ecu.close()
+            loop.ecu = loop._start_ecu()
+            loop.ecu.wait("ready", 120.0)
+            loop.ecu.send(self.run_cmd)
+            loop.ecu.wait("started", 30.0)
+        else:
+            assert loop.plant is not None
+            self.killed_pid = loop.plant.proc.pid
+            os.kill(loop.plant.proc.pid, signal.SIGKILL)
+            loop.plant.proc.wait()
+        self.end_s = time.monotonic() - self.t0
+
+
+def _sleep_until(due: float) -> None:
+    while (remaining := due - time.monotonic()) > 0:
+        time.sleep(min(remaining, 0.01) if remaining > 2e-3 else 2e-4)
+
+
+def nominal_bits_per_s(codec: Codec) -> float:
+    """Bus load of the regular traffic on the ECU segment (every cyclic DBC message, 8 data bytes,
+    worst-case stuffing), in bit/s."""
+    total = 0.0
+    for m in codec.db.messages:
+        if m.cycle_time:
+            total += frame_bits(m.frame_id, b"\x00" * m.length) * 1000.0 / m.cycle_time
+    return total
+
+
+def flood_rate_hz(codec: Codec, load: float) -> float:
+    """Flood frames per second that bring the ECU segment to ``load`` of the nominal bitrate."""
+    spare = load * BITRATE_BPS - nominal_bits_per_s(codec)
+    return max(spare, 0.0) / frame_bits(FLOOD_ID, bytes(8))
+
+
+# -- evaluation ----------------------------------------------------------------------------
+# Fault bits that report a received-frame problem (a timeout, a rejected frame). ESC_Fault_Law
+# (controller fallback) and ESC_Fault_Overrun (deadline) are the ECU's own and counted apart.
+RX_FAULTS = (
+    "ESC_Fault_Steering",
+    "ESC_Fault_Inertial",
+    "ESC_Fault_WheelSpeeds",
+    "ESC_Fault_BrakePressure",
+    "ESC_Fault_Sideslip",
+    "ESC_Fault_RxFrame",
+)
+
+
+@dataclass
+class _Tick:
+    tick: int
+    t_s: float
+    p: tuple[float, ...]
+    mode: int
+    faults: frozenset[str]  # received-frame fault bits set (RX_FAULTS)
+    own_faults: frozenset[str]  # ESC_Fault_Law, ESC_Fault_Overrun
+    rx_total: int
+    unsafe: bool
+
+
+def _ecu_ticks(frames: list[can.Message], codec: Codec, period_s: float, p_max: float) -> list[_Tick]:
+    """The ECU's ticks as its frames on the ECU segment show them (request, status, rx diag)."""
+    req_msg = codec.message("ESC_BrakeRequest")
+    st_id = codec.message("ESC_Status").frame_id
+    rx_id = codec.message("ESC_RxDiag").frame_id
+    ticks: list[_Tick] = []
+    p: tuple[float, ...] = (0.0,) * 4
+    unsafe = False
+    for f in frames:
+        fid = f.arbitration_id
+        if fid == req_msg.frame_id:
+            raw = req_msg.decode(bytes(f.data), decode_choices=False, scaling=True)
+            p = tuple(float(raw[f"ESC_P_Req_{w}"]) for w in WHEELS)
+            unsafe = len(f.data) != req_msg.length or any(
+                not math.isfinite(v) or v < 0.0 or v > p_max + 1e-6 for v in p
+            )
+        elif fid == st_id:
+            try:
+                s = codec.decode(f).signals
+            except FrameError:
+                continue
+            on = {k for k, v in s.items() if k.startswith("ESC_Fault_") and v}
+            k = int(s["ESC_Tick"])
+            rx = ticks[-1].rx_total if ticks else 0
+            rx_on, own = frozenset(on & set(RX_FAULTS)), frozenset(on - set(RX_FAULTS))
+            ticks.append(_Tick(k, k * period_s, p, int(s["ESC_Mode"]), rx_on, own, rx, unsafe))
+            unsafe = False
+        elif fid == rx_id and ticks:
+            try:
+                s = codec.decode(f).signals
+            except FrameError:
+                continue
+            counts = [v for k, v in s.items() if k.startswith("ESC_Rx_") and k != "ESC_Rx_Timeouts"]
+            ticks[-1].rx_total = int(sum(counts))
+    return ticks
+
+
+def _healthy(t: _Tick) -> bool:
+    return not t.faults and t.mode in (MODE_STANDBY, MODE_ACTIVE)
+
+
+def _counts(frames: list[can.Message]) -> dict[int, int]:
+    out: dict[int, int] = {}
+    for f in frames:
+        out[f.arbitration_id] = out.get(f.arbitration_id, 0) + 1
+    return out
+
+
+def evaluate(
+    fault: Fault | None,
+    *,
+    mode: str,
+    frames_p: list[can.Message],
+    frames_e: list[can.Message],
+    plant_report: dict | None,
+    ecu_report: dict,
+    gateway: Gateway,
+    action: _Action,
+    wall0: float,
+    duration_s: float,
+    plant_trace: Path | None,
+    codec: Codec,
+    ecu_node: NodeConfig,
+    plant_node: PlantNodeConfig,
+) -> CaseResult:
+    """One case's figures from both recordings, the nodes' reports and the gateway's log."""
+    sup, period = ecu_node.supervision, ecu_node.period_s
+    log = gateway.log
+    ticks = _ecu_ticks(frames_e, codec, period, sup.p_max_bar)
+    name = fault.name if fault else "none"
+    reaction = fault.reaction if fault else "none"
+    acted = fault is not None and fault.kind in ("flood", "kill_ecu", "kill_plant")
+    onset = action.onset_s if acted else log.onset_s
+    injected = fault is not None and onset is not None
+    end = None
+    if fault is not None and onset is not None:
+        end = action.end_s if fault.kind in ("kill_ecu", "kill_plant") else onset + fault.duration_s
+    before = [t for t in ticks if onset is None or t.t_s < onset - 1e-9]
+    # the first ticks of a run may come before every sensor message's first frame: not an alarm
+    false_alarms = sum(1 for t in before if not _healthy(t) and t.t_s >= 0.1)
+
+    det = _Detection()
+    if injected and reaction != "failsafe":
+        det = _ecu_detection(ticks, onset, reaction)
+    elif injected and reaction == "failsafe" and plant_report is not None:
+        det = _plant_detection(fault, frames_p, codec, wall0, onset, log, plant_report, plant_node)
+
+    recovered: bool | None = None
+    rec_ms = None
+    if injected and end is not None and fault.kind != "kill_plant":
+        # recovered: the first healthy tick after the fault; later alarms are counted apart
+        post = [t for t in ticks if t.t_s >= end - 1e-9]
+        first_ok = next((i for i, t in enumerate(post) if _healthy(t)), None)
+        recovered = first_ok is not None
+        if first_ok is not None:
+            rec_ms = (post[first_ok].t_s - end) * 1e3
+            det.extra["alarms_after_recovery"] = sum(not _healthy(t) for t in post[first_ok:])
+        if reaction == "failsafe" and plant_report is not None:  # and the unit applies requests again
+            fs_s = plant_report["failsafe_steps"] * plant_node.input_step_s
+            recovered = recovered and onset + fs_s < duration_s - 0.1
+
+    unsafe = sum(t.unsafe for t in ticks) + _unsafe_applied(plant_trace, sup.p_max_bar)
+    lost, extra = _lost_frames(frames_p, frames_e, plant_report, ecu_report, log, codec, action, wall0)
+    detail = {
+        "ecu_rejected": ecu_report.get("rejected"),
+        "degraded_ticks": ecu_report.get("degraded_ticks"),
+        "plant_failsafe_steps": plant_report["failsafe_steps"] if plant_report else None,
+        "plant_rejected_requests": plant_report["rejected_requests"] if plant_report else None,
+        "ticks": len(ticks),
+        "mode": mode,
+        "overrun_ticks": sum("ESC_Fault_Overrun" in t.own_faults for t in ticks),
+        "law_fallback_ticks": sum("ESC_Fault_Law" in t.own_faults for t in ticks),
+        **det.extra,
+    }
+    if fault is not None and fault.kind == "flood" and onset is not None:
+        detail["bus_load"] = _load(frames_e, wall0, onset, onset + fault.duration_s)
+        detail["flood_frames"] = log.flood_frames
+    if det.t_failsafe is not None and plant_trace is not None:
+        resume = _first_valid_request_after(frames_p, codec, det.t_failsafe, period)
+        detail["failsafe_at_s"] = det.t_failsafe
+        detail["requests_resume_s"] = resume
+        detail.update(_failsafe_figures(plant_trace, det.t_failsafe, resume if resume is not None else end))
+    if log.beyond_tolerance_s is not None and det.detection_ms is not None and onset is not None:
+        # single losses are within E2EMaxDeltaCounter by design; the first loss beyond it
+        detail["beyond_tolerance_s"] = log.beyond_tolerance_s
+        detail["detection_after_tolerance_ms"] = det.detection_ms - (log.beyond_tolerance_s - onset) * 1e3
+    detected, by, det_ms, safe_ms = det.detected, det.by, det.detection_ms, det.safe_state_ms
+    ramp_viol = _ramp_violations(ticks, sup.ramp_down_bar_per_s * period)
+    p_max_seen = max((max(t.p) for t in ticks), default=0.0)
+    return CaseResult(
+        fault=name,
+        kind=fault.kind if fault else "none",
+        message=fault.message if fault else None,
+        mode=mode,
+        reaction=reaction,
+        injected=injected,
+        frames_affected=log.affected,
+        onset_s=onset,
+        detected=detected,
+        detected_by=by,
+        detection_ms=det_ms,
+        safe_state_ms=safe_ms,
+        recovered=recovered,
+        recovery_ms=rec_ms,
+        unsafe_requests=int(unsafe),
+        ramp_violations=ramp_viol,
+        lost_frames=lost,
+        unaccounted_frames=extra,
+        false_alarms=false_alarms,
+        max_request_bar=p_max_seen,
+        extra=detail,
+    )
+
+
+@dataclass
+class _Detection:
+    detected: bool = False
+    by: str = "-"
+    detection_ms: float | None = None
+    safe_state_ms: float | None = None
+    t_failsafe: float | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def _ecu_detection(ticks: list[_Tick], onset: float, reaction: str) -> _Detection:
+    """The ECU's first report of the fault, and when its requests reached the safe state.
+
+    Degraded mode's safe state is every request at 0 (reached by the ramp); when the fault
+    clears before the ramp ends, the ECU recovers first and there is no such instant
+    (``release_interrupted``). A discarded frame's safe state is its rejection."""
+    before = [t for t in ticks if t.t_s < onset - 1e-9]
+    rx_before = before[-1].rx_total if before else 0
+    after = [t for t in ticks if t.t_s >= onset - 1e-9]
+    first = next((t for t in after if t.faults or t.mode == MODE_DEGRADED or t.rx_total > rx_before), None)
+    if first is None:
+        return _Detection()
+    flagged = bool(first.faults) or first.mode == MODE_DEGRADED
+    out = _Detection(
+        detected=True,
+        by="ESC_Status " + (", ".join(sorted(first.faults)) or "ESC_Mode DEGRADED")
+        if flagged
+        else "ESC_RxDiag counters",
+        detection_ms=(first.t_s - onset) * 1e3,
+    )
+    if reaction != "degraded":
+        out.safe_state_ms = out.detection_ms
+        return out
+    for t in after:
+        if t.t_s < first.t_s:
+            continue
+        if t.mode != MODE_DEGRADED:
+            if any(x.mode == MODE_DEGRADED for x in after if x.t_s < t.t_s):
+                out.extra["release_interrupted"] = True  # the fault cleared during the ramp
+                break
+            continue
+        if max(t.p) == 0.0:
+            out.safe_state_ms = (t.t_s - onset) * 1e3
+            break
+    out.extra["p_req_max_at_detection_bar"] = max(first.p)
+    i = next((i for i, t in enumerate(after) if t.mode == MODE_DEGRADED), None)
+    if i is not None:  # the ramp starts from the request of the tick before degraded mode
+        out.extra["degraded_at_ms"] = (after[i].t_s - onset) * 1e3
+        out.extra["p_req_max_before_degraded_bar"] = max((after[i - 1] if i else before[-1]).p)
+    return out
+
+
+def _plant_detection(fault, frames_p, codec, wall0, onset, log, plant_report, plant_node) -> _Detection:
+    """The hydraulic unit's reaction to a request-path fault: a rejected request (immediate), and
+    the fail-safe release at the request timeout after the last valid request (the unit's
+    command is 0 from then on: its safe state)."""
+    out = _Detection()
+    if plant_report["rejected_requests"] > 0 and fault.kind == "raw_value":
+        out.detected, out.by, out.detection_ms = True, "plant: request rejected (range)", 0.0
+    last_valid = _last_request_before(frames_p, codec, wall0, onset, log)
+    if plant_report["failsafe_steps"] > 0 and last_valid is not None:
+        out.t_failsafe = last_valid + plant_node.request_timeout_s
+        if not out.detected:
+            out.detected, out.by = True, "plant: request timeout (fail-safe)"
+            out.detection_ms = (out.t_failsafe - onset) * 1e3
+        out.safe_state_ms = (out.t_failsafe - onset) * 1e3
+    return out
+
+
+def _unsafe_applied(plant_trace: Path | None, p_max: float) -> int:
+    """Plant input steps (trace records) with a request above p_max, below 0 or NaN applied."""
+    if plant_trace is None or not plant_trace.exists():
+        return 0
+    a = np.load(plant_trace)["p_req_bar"]
+    ok = np.isfinite(a) & (a >= 0.0) & (a <= p_max + 1e-6)
+    return int(np.sum(~np.all(ok, axis=1)))
+
+
+def _ramp_violations(ticks: list[_Tick], step_bar: float) -> int:
+    """Degraded ticks whose request rose, or fell faster than the ramp (one 0.1-bar quantum on top)."""
+    lim = step_bar + 0.1 + 1e-6
+    bad = 0
+    for a, b in itertools.pairwise(ticks):
+        if b.mode != MODE_DEGRADED:
+            continue
+        d = [x - y for x, y in zip(a.p, b.p, strict=True)]
+        bad += max(d) > lim or min(d) < -1e-6
+    return bad
+
+
+def _run_time(frames: list[can.Message], codec: Codec, name: str) -> list[tuple[float, can.Message]]:
+    """Frames of one message with their run time (index * cycle time)."""
+    m = codec.message(name)
+    sel = [f for f in frames if f.arbitration_id == m.frame_id]
+    return [(j * (m.cycle_time or 0) * 1e-3, f) for j, f in enumerate(sel)]
+
+
+def _last_request_before(frames_p, codec: Codec, wall0: float, onset: float, log) -> float | None:
+    """Run time of the last valid request that reached the plant before the onset."""
+    if log.last_valid_request_s is not None and log.onset_s is not None:
+        return log.last_valid_request_s  # a gateway fault: the gateway saw it
+    req_id = codec.message("ESC_BrakeRequest").frame_id
+    times = [f.timestamp - wall0 for f in frames_p if f.arbitration_id == req_id]
+    times = [t for t in times if t <= onset + 1e-9]
+    return max(times) if times else None
+
+
+def _failsafe_figures(plant_trace: Path, t_failsafe: float, end: float) -> dict:
+    """From the plant's trace: requests applied while the unit should be released (must be none),
+    and the actual pressure when the release began and when the fault ended."""
+    tr = np.load(plant_trace)
+    t, applied, p_act = tr["t_s"], tr["p_req_bar"], tr["p_act_bar"]
+    span = (t > t_failsafe + 2e-3) & (t < end - 1e-9)
+    return {
+        "failsafe_violations": int(np.sum(np.any(applied[span] > 0.0, axis=1))),
+        "p_act_max_at_failsafe_bar": float(np.interp(t_failsafe, t, p_act.max(axis=1))),
+        "p_act_max_at_fault_end_bar": float(np.interp(end, t, p_act.max(axis=1))),
+    }
+
+
+def _first_valid_request_after(frames_p, codec: Codec, t_from: float, period_s: float) -> float | None:
+    """Tick time of the first intact request on the plant segment after ``t_from`` (a request's
+    tick is the ESC_Tick of the ESC_Status that follows it)."""
+    req_id, st_id = codec.message("ESC_BrakeRequest").frame_id, codec.message("ESC_Status").frame_id
+    pending: bool | None = None  # the last request since the previous status: intact?
+    for f in frames_p:
+        if f.arbitration_id == req_id:
+            try:
+                codec.decode(f)
+                pending = True
+            except FrameError:
+                pending = False
+        elif f.arbitration_id == st_id and pending is not None:
+            try:
+                t = codec.decode(f).signals["ESC_Tick"] * period_s
+            except FrameError:
+                continue
+            if pending and t > t_from + 1e-9:
+                return t
+            pending = None
+    return None
+
+
+def _released_after(frames_p, codec: Codec, t_from: float, onset: float) -> float | None:
+    """ms from the onset to the first actual-pressure frame after ``t_from`` with every caliper released."""
+    for t, f in _run_time(frames_p, codec, "VEH_BrakePressure"):
+        if t < t_from - 1e-9:
+            continue
+        try:
+            s = codec.decode(f).signals
+        except FrameError:
+            continue
+        if max(s[f"VEH_P_{w}"] for w in WHEELS) <= RELEASED_BAR:
+            return (t - onset) * 1e3
+    return None
+
+
+def _load(frames: list[can.Message], wall0: float, t_a: float, t_b: float) -> float:
+    bits = sum(
+        frame_bits(f.arbitration_id, bytes(f.data), extended=f.is_extended_id)
+        for f in frames
+        if t_a <= f.timestamp - wall0 < t_b
+    )
+    return bits / ((t_b - t_a) * BITRATE_BPS)
+
+
+def _lost_frames(
+    frames_p, frames_e, plant_report, ecu_report, log, codec: Codec, action: _Action, wall0: float
+) -> tuple[int, int]:
+    """(lost, unaccounted): per segment and identifier, sent minus recorded.
+
+    Senders: the plant (its report), the ECU (its report), the gateway (its log), the
+    campaign (two run markers). A node killed with -9 reports nothing: its frames are
+    taken as recorded up to the kill (after it, the restarted instance's report counts).
+    """
+    rec_p, rec_e = _counts(frames_p), _counts(frames_e)
+    marker = codec.message("HIL_Run").frame_id
+    exp_p: dict[int, int] = dict(log.forwarded_to_plant)
+    exp_e: dict[int, int] = dict(log.forwarded_to_ecu)
+    exp_p[marker] = exp_p.get(marker, 0) + 2
+    ecu_ids = {codec.message(n).frame_id: n for n in ecu_report["sent"]}
+    kill = action.fault.kind if action.fault is not None else None
+    for fid, n in ecu_ids.items():
+        sent = ecu_report["sent"][n]
+        if kill == "kill_ecu" and action.onset_s is not None:
+            cut = wall0 + action.onset_s
+            sent += sum(1 for f in frames_e if f.arbitration_id == fid and f.timestamp < cut)
+        exp_e[fid] = exp_e.get(fid, 0) + sent
+    if plant_report is not None:
+        for n, sent in plant_report["sent"].items():
+            fid = codec.message(n).frame_id
+            exp_p[fid] = exp_p.get(fid, 0) + sent
+    else:  # plant killed: its frames are what the gateway received from it
+        plant_ids = {m.frame_id for m in codec.db.messages if "PLANT" in m.senders}
+        plant_ids.add(codec.message("HIL_Clock").frame_id)
+        for fid, n in rec_p.items():
+            if fid in plant_ids:
+                exp_p[fid] = exp_p.get(fid, 0) + n
+    lost = extra = 0
+    for exp, rec in ((exp_p, rec_p), (exp_e, rec_e)):
+        for fid in set(exp) | set(rec):
+            d = exp.get(fid, 0) - rec.get(fid, 0)
+            lost += max(d, 0)
+            extra += max(-d, 0)
+    return lost, extra
+
+
+# -- the campaign --------------------------------------------------------------------------
+def run_campaign(
+    *,
+    controller: str,
+    work_dir: Path,
+    quick: bool = False,
+    only: tuple[str, ...] | None = None,
+    a_deg: float = A_DEG,
+    progress=None,
+) -> CampaignResult:
+    """Every case (``quick``: :data:`QUICK`), lockstep cases on one process pair, realtime on another."""
+    names = only if only is not None else (QUICK if quick else tuple(c.name for c in CASES))
+    cases = [c for c in CASES if c.name in names]
+    t_start = time.monotonic()
+    results: list[CaseResult] = []
+    baselines: list[CaseResult] = []
+    for mode in (L, R):
+        todo = [c for c in cases if c.mode == mode]
+        todo.sort(key=lambda c: c.kind == "kill_plant")  # the plant comes back, but last is cheapest
+        if not todo:
+            continue
+        with FaultLoop(controller, mode, Path(work_dir) / mode, a_deg=a_deg) as loop:
+            if progress is not None:
+                progress(f"baseline ({mode})")
+            baselines.append(loop.run(None, RUN_S[mode]))  # no fault: no alarm, nothing unsafe or lost
+            for case in todo:
+                if progress is not None:
+                    progress(case.name)
+                duration = RUN_S.get(case.kind, RUN_S[mode])
+                results.append(loop.run(case, duration))
+    order = {c.name: i for i, c in enumerate(CASES)}
+    results.sort(key=lambda r: order[r.fault])
+    return CampaignResult(
+        controller=controller, cases=results, baselines=baselines, wall_s=time.monotonic() - t_start
+    )

@@ -1,0 +1,328 @@
+"""The gateway's fault kinds, frame by frame, and the ECU's reaction to each (in one process).
+
+A vehicle stream (the plant's frames, well formed, own counters) goes through the
+gateway into an ECU node's receive path; the node is ticked by hand every two sensor
+cycles, so each test is deterministic and takes milliseconds. The process-level
+campaign (tests/faults/test_fault_campaign.py) repeats the important ones over udp.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import can
+import pytest
+from faultkit import CaptureBus
+
+from dbc.codec import Codec, FrameError, RejectKind
+from ecu.interface import BrakeRequest
+from ecu.node import MODE_ACTIVE, MODE_DEGRADED, EcuNode
+from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
+from ecu.nodeconfig import NodeConfig
+from hil import settings
+from hil.faults.injector import UNKNOWN_IDS, Fault, Gateway, frame_bits
+
+CONFIG = settings.load(NodeConfig, ECU_CONFIG)
+SUP = CONFIG.supervision
+SENSORS = ("VEH_Steering", "VEH_Inertial", "VEH_WheelSpeeds", "VEH_BrakePressure", "VEH_Sideslip")
+
+
+class Braking:
+    """A controller that always asks for 100 bar front left (so the degraded ramp is visible)."""
+
+    period_s = 0.02
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, sensors) -> BrakeRequest:
+        return BrakeRequest(p_bar=(100.0, 0.0, 0.0, 0.0), active=True)
+
+
+class Rig:
+    """Plant stream -> gateway -> ECU node (receive listener), ticked by hand."""
+
+    def __init__(self, fault: Fault | None) -> None:
+        self.codec = Codec()
+        self.to_ecu, self.to_plant = CaptureBus(), CaptureBus()
+        self.gw = Gateway(self.to_plant, self.to_ecu, Codec())
+        self.gw.arm(fault)
+        self.node = EcuNode(Braking(), CONFIG, CaptureBus())
+        self.values = {
+            "VEH_Steering": {"VEH_SWA": 20.0, "VEH_SWA_Rate": 5.0},
+            "VEH_Inertial": {"VEH_YawRate": 8.0, "VEH_Ay": 3.0, "VEH_Ax": -1.0},
+            "VEH_WheelSpeeds": {f"VEH_WheelSpeed_{w}": 60.0 for w in ("FL", "FR", "RL", "RR")},
+            "VEH_BrakePressure": {f"VEH_P_{w}": 10.0 for w in ("FL", "FR", "RL", "RR")},
+            "VEH_Sideslip": {"VEH_Beta": 1.0, "VEH_Vx": 22.0, "VEH_Sideslip_Status": 1},
+        }
+        self.marker(start=True)
+        self.k = 0
+        self.records = []
+
+    def marker(self, *, start: bool) -> None:
+        m = self.codec.encode("HIL_Run", {"HIL_Run_Index": 0, "HIL_Run_State": int(start), "HIL_Run_Mode": 0})
+        self.gw._from_plant(m)
+
+    def deliver(self) -> None:
+        for f in self.to_ecu.frames:
+            self.node.rx.on_message_received(f)
+        self.to_ecu.frames.clear()
+
+    def tick(self) -> None:
+        """One ECU cycle: two sensor cycles and a clock frame through the gateway, then a tick."""
+        for _ in range(2):
+            for name in SENSORS:
+                self.gw._from_plant(self.codec.encode(name, self.values[name]))
+            self.deliver()
+        self.gw._from_plant(self.codec.encode("HIL_Clock", {"HIL_Clock_Tick": self.k, "HIL_Clock_Run": 0}))
+        self.deliver()
+        self.records.append(self.node.tick(self.k, 0.0))
+        self.k += 1
+
+    def run(self, n: int) -> list:
+        for _ in range(n):
+            self.tick()
+        return self.records
+
+
+def onset_tick(fault: Fault) -> int:
+    return round(fault.start_s / CONFIG.period_s)
+
+
+def test_plain_gateway_forwards_everything_unchanged():
+    rig = Rig(None)
+    forwarded = []
+    original = rig.to_ecu.send
+    rig.to_ecu.send = lambda m, timeout=None: (forwarded.append(m), original(m))  # type: ignore[method-assign]
+    recs = rig.run(10)
+    assert all(r.mode == MODE_ACTIVE and r.faults == 0 for r in recs[1:])
+    assert rig.gw.log.affected == 0 and rig.gw.log.onset_s is None
+    assert sum(rig.gw.log.forwarded_to_ecu.values()) == 1 + len(forwarded) == 1 + 10 * 11  # + the marker
+
+
+@pytest.mark.parametrize(
+    ("fault", "reject", "degraded"),
+    [
+        (Fault("crc", "crc", "lockstep", "degraded", 0.2, 0.2, message="VEH_Steering"), "crc", True),
+        (
+            Fault("len", "length", "lockstep", "degraded", 0.2, 0.2, message="VEH_Inertial", length=5),
+            "length",
+            True,
+        ),
+        (
+            Fault("frz", "counter_freeze", "lockstep", "degraded", 0.2, 0.2, message="VEH_WheelSpeeds"),
+            "counter",
+            True,
+        ),
+        (
+            Fault("dup", "duplicate", "lockstep", "discard", 0.2, 0.2, message="VEH_Inertial"),
+            "counter",
+            False,
+        ),
+        (
+            Fault("jmp", "counter_jump", "lockstep", "discard", 0.2, 0.2, message="VEH_Steering"),
+            "counter",
+            False,
+        ),
+        (
+            Fault("unk", "unknown_id", "lockstep", "discard", 0.2, 0.2, message="VEH_Steering"),
+            "unknown_id",
+            False,
+        ),
+        (
+            Fault(
+                "oor",
+                "raw_value",
+                "lockstep",
+                "degraded",
+                0.2,
+                0.2,
+                message="VEH_BrakePressure",
+                signal="VEH_P_FL",
+                raw_value=4000,
+            ),
+            "range",
+            True,
+        ),
+    ],
+    ids=lambda v: v.name if isinstance(v, Fault) else str(v),
+)
+def test_each_frame_fault_is_rejected_counted_and_gives_the_defined_reaction(fault, reject, degraded):
+    rig = Rig(fault)
+    recs = rig.run(30)
+    k0 = onset_tick(fault)
+    assert all(r.faults == 0 for r in recs[1:k0])  # nothing before the onset
+    rejected = rig.node.rx.snapshot().rejected
+    assert rejected[reject] > 0
+    others = {k: v for k, v in rejected.items() if k not in (reject, "counter")}
+    assert not any(others.values()) and rejected["counter"] <= (
+        rejected[reject] if reject == "counter" else 1
+    )
+    # (the first intact frame after the window may jump the counter: one counter reject)
+    assert recs[k0].faults != 0  # ESC_Fault_RxFrame (or a timeout) in the onset tick: detected at once
+    was_degraded = any(r.mode == MODE_DEGRADED for r in recs)
+    assert was_degraded == degraded
+    if degraded:  # N cycles without a valid frame, then a bounded ramp, then recovery after M
+        first = next(i for i, r in enumerate(recs) if r.mode == MODE_DEGRADED)
+        assert first - k0 <= SUP.timeout_cycles
+        ramp = SUP.ramp_down_bar_per_s * CONFIG.period_s
+        last = max(i for i, r in enumerate(recs) if r.mode == MODE_DEGRADED)
+        p = [r.p_req_bar[0] for r in recs[first - 1 : last + 1]]
+        assert all(0.0 <= a - b <= ramp + 1e-9 or b == a == 0.0 for a, b in itertools.pairwise(p))
+    assert recs[-1].mode == MODE_ACTIVE and recs[-1].faults == 0  # recovered
+
+
+def test_stale_message_times_out_after_n_cycles_ramps_down_and_recovers_after_m():
+    fault = Fault("stale", "drop", "lockstep", "degraded", 0.2, 0.5, message="VEH_WheelSpeeds")
+    rig = Rig(fault)
+    recs = rig.run(45)
+    k0 = onset_tick(fault)
+    first = next(i for i, r in enumerate(recs) if r.mode == MODE_DEGRADED)
+    assert first == k0 + SUP.timeout_cycles - 1  # frames of tick k0-1's cycle arrived; N ticks without
+    ramp = SUP.ramp_down_bar_per_s * CONFIG.period_s
+    p = [r.p_req_bar[0] for r in recs[first:]]
+    assert p[0] == pytest.approx(100.0 - ramp)
+    zero = next(i for i, v in enumerate(p) if v == 0.0)
+    assert zero == math.ceil(100.0 / ramp) - 1
+    end = round(fault.end_s / CONFIG.period_s)
+    back = next(i for i, r in enumerate(recs) if i > first and r.mode != MODE_DEGRADED)
+    assert back == end + SUP.recovery_cycles - 1 or back == end + SUP.recovery_cycles
+    assert all(r.p_req_bar[0] <= SUP.p_max_bar for r in recs)
+
+
+def test_random_drop_is_seeded_and_only_losses_beyond_the_e2e_tolerance_are_rejected():
+    def run(seed: int):
+        fault = Fault(
+            "d", "drop", "lockstep", "discard", 0.1, 1.0, message="VEH_Inertial", share=0.4, seed=seed
+        )
+        rig = Rig(fault)
+        rig.run(60)
+        return rig.gw.log.affected, rig.node.rx.snapshot().rejected["counter"], rig.gw.log.beyond_tolerance_s
+
+    a, b = run(3), run(3)
+    assert a == b  # deterministic
+    assert run(4) != a
+    affected, rejected, beyond = a
+    assert 0.25 * 100 < affected < 0.55 * 100  # ~40 % of the 100 frames in the window
+    assert beyond is not None and rejected >= 1  # two in a row: counter delta 3 > E2EMaxDeltaCounter 2
+
+
+def test_delay_holds_frames_in_order_and_the_gap_at_the_onset_trips_the_timeout():
+    fault = Fault("dl", "delay", "lockstep", "degraded", 0.2, 0.3, message="VEH_Steering", delay_s=0.1)
+    rig = Rig(fault)
+    recs = rig.run(40)
+    assert rig.node.rx.snapshot().rejected["counter"] == 0  # the sequence is intact, only late
+    assert any(r.mode == MODE_DEGRADED for r in recs)
+    assert recs[-1].mode == MODE_ACTIVE
+
+
+def test_reorder_swaps_pairs():
+    fault = Fault("ro", "reorder", "lockstep", "degraded", 0.2, 0.2, message="VEH_Inertial")
+    rig = Rig(fault)
+    seen = []
+    orig = rig.node.rx.on_message_received
+
+    def spy(m):
+        if m.arbitration_id == rig.codec.message("VEH_Inertial").frame_id:
+            seen.append(m.data[1] & 0x0F)
+        orig(m)
+
+    rig.node.rx.on_message_received = spy  # type: ignore[method-assign]
+    rig.run(25)
+    k = 2 * onset_tick(fault)  # sensor frame index at the onset
+    assert seen[k : k + 4] == [(k + 1) % 16, k % 16, (k + 3) % 16, (k + 2) % 16]
+
+
+def test_stuck_value_keeps_e2e_intact_and_the_value_frozen():
+    fault = Fault(
+        "st", "stuck", "lockstep", "none_defined", 0.2, 0.4, message="VEH_Inertial", signal="VEH_YawRate"
+    )
+    rig = Rig(fault)
+    rig.run(12)
+    rig.values["VEH_Inertial"]["VEH_YawRate"] = -30.0  # the vehicle turns the other way
+    rig.run(5)
+    latest = rig.node.rx.snapshot().latest["VEH_Inertial"]
+    assert latest["VEH_YawRate"] == pytest.approx(8.0)  # still the value at the onset
+    assert latest["VEH_Ay"] == pytest.approx(3.0)
+    assert sum(rig.node.rx.snapshot().rejected.values()) == 0  # nothing for E2E to see
+
+
+def test_request_path_faults_reach_the_plant_side():
+    codec = Codec()
+    to_plant, to_ecu = CaptureBus(), CaptureBus()
+    gw = Gateway(to_plant, to_ecu, Codec())
+    gw.arm(
+        Fault(
+            "r",
+            "raw_value",
+            "lockstep",
+            "failsafe",
+            0.04,
+            0.04,
+            message="ESC_BrakeRequest",
+            signal="ESC_P_Req_FL",
+            raw_value=4000,
+        )
+    )
+    for _ in range(6):
+        gw._from_ecu(
+            codec.encode("ESC_BrakeRequest", {f"ESC_P_Req_{w}": 10.0 for w in ("FL", "FR", "RL", "RR")})
+        )
+    kinds = []
+    for f in to_plant.frames:
+        try:
+            codec.decode(f)
+            kinds.append("ok")
+        except FrameError as exc:
+            kinds.append(exc.kind.value)
+    assert kinds == ["ok", "ok", "range", "range", "ok", "ok"]
+    assert gw.log.last_valid_request_s == pytest.approx(0.02)
+
+
+def test_unknown_identifiers_cycle_through_standard_and_extended():
+    rig = Rig(Fault("u", "unknown_id", "lockstep", "discard", 0.0, 0.06, message="VEH_Steering", seed=2))
+    sent = []
+    orig = rig.to_ecu.send
+    rig.to_ecu.send = lambda m, timeout=None: (sent.append(m), orig(m))  # type: ignore[method-assign]
+    rig.run(3)
+    extra = [(m.arbitration_id, m.is_extended_id) for m in sent if m.arbitration_id not in rig.gw._by_id]
+    assert extra[:3] == list(UNKNOWN_IDS)
+    assert rig.node.rx.snapshot().rejected[RejectKind.UNKNOWN_ID.value] == 6
+
+
+def test_fault_settings_are_checked():
+    with pytest.raises(ValueError, match="unknown kind"):
+        Fault("x", "melt", "lockstep", "discard", 0.0, 1.0)
+    with pytest.raises(ValueError, match="realtime"):
+        Fault("x", "kill_ecu", "lockstep", "failsafe", 0.0, 1.0)
+    with pytest.raises(ValueError, match="share"):
+        Fault("x", "drop", "lockstep", "discard", 0.0, 1.0, share=0.0)
+
+
+@pytest.mark.parametrize("n", range(9))
+def test_frame_bits_within_the_can_bounds(n):
+    """44 + 8n bits + 3 interframe space, plus at most floor((34 + 8n - 1) / 4) stuff bits (classic CAN)."""
+    for fid, data in ((0x000, bytes(n)), (0x7FF, b"\xff" * n), (0x155, bytes(range(n)))):
+        bits = frame_bits(fid, data)
+        assert 47 + 8 * n <= bits <= 47 + 8 * n + (34 + 8 * n - 1) // 4
+    assert frame_bits(0x18DAF110, bytes(8), extended=True) > frame_bits(0x110, bytes(8))
+
+
+def test_flood_rate_reaches_the_declared_load():
+    from hil.faults.campaign import BITRATE_BPS, FLOOD_ID, flood_rate_hz, nominal_bits_per_s
+
+    codec = Codec()
+    rate = flood_rate_hz(codec, 0.98)
+    load = (nominal_bits_per_s(codec) + rate * frame_bits(FLOOD_ID, bytes(8))) / BITRATE_BPS
+    assert load == pytest.approx(0.98)
+    assert 0.15 < nominal_bits_per_s(codec) / BITRATE_BPS < 0.3  # the regular traffic: about 20 %
+
+
+def test_marker_restarts_the_time_base():
+    rig = Rig(None)
+    rig.run(3)
+    rig.marker(start=True)
+    assert rig.gw._index == {}
+    assert isinstance(rig.gw._by_id[rig.codec.message("HIL_Run").frame_id].name, str)
+    assert isinstance(can.Message(), can.Message)
