@@ -16,6 +16,7 @@ by identifier (each node only acts on the DBC messages it receives).
 from __future__ import annotations
 
 import os
+import socket
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -93,10 +94,30 @@ def open_bus(spec: BusSpec | str, channel: str | None = None) -> can.BusABC:
         spec = resolve(spec, channel)
     try:
         if spec.kind == "socketcan":
-            return can.Bus(interface="socketcan", channel=spec.channel, receive_own_messages=False)
+            bus = can.Bus(interface="socketcan", channel=spec.channel, receive_own_messages=False)
+            _enlarge_receive_buffer(bus.socket)  # type: ignore[attr-defined]
+            return bus
         if spec.kind == "udp":
             group, port = _udp_address(spec.channel)
-            return can.Bus(interface="udp_multicast", channel=group, port=port, hop_limit=0, fd=False)
+            bus = can.Bus(interface="udp_multicast", channel=group, port=port, hop_limit=0, fd=False)
+            _enlarge_receive_buffer(bus._multicast._socket)  # type: ignore[attr-defined]
+            return bus
         return can.Bus(interface="virtual", channel=spec.channel, receive_own_messages=False)
     except (OSError, can.CanError, ImportError) as exc:
         raise BusError(f"cannot open {spec.kind} bus on {spec.channel!r}: {exc}") from None
+
+
+UDP_RECEIVE_BUFFER_BYTES = 8 * 1024 * 1024
+
+
+def _enlarge_receive_buffer(sock: socket.socket) -> None:
+    """Room for a few seconds of traffic: a receiver that is not scheduled for a while (a loaded
+    machine) must not lose datagrams; the kernel's default (~200 kB) holds only ~300 frames."""
+    force = getattr(socket, "SO_RCVBUFFORCE", None)
+    try:
+        if force is not None and os.geteuid() == 0:
+            sock.setsockopt(socket.SOL_SOCKET, force, UDP_RECEIVE_BUFFER_BYTES)
+        else:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)  # capped: rmem_max
+    except OSError:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)

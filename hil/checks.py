@@ -337,10 +337,24 @@ def _pressure(
     decoded, limits: CheckLimits, codec: Codec, mode: str, t_req: dict[int, float]
 ) -> PressureResult:
     cycle = (codec.message("VEH_BrakePressure").cycle_time or 10) * 1e-3
-    p_act = np.array(
-        [[d.signals[f"VEH_P_{w}"] for w in WHEELS] for d in decoded if d.name == "VEH_BrakePressure"],
-        dtype=float,
-    ).reshape(-1, 4)
+    # Sample index of each actual-pressure frame, robust to frames missing from the log: after
+    # HIL_Clock k (sent right after the tick's sensor frames) the n-th frame is sample k * ratio + n;
+    # without clock frames, the rolling counter's steps.
+    ratio = round(limits.period_s / cycle)
+    frames, index = [], []
+    clock, since, j = None, 0, -1
+    for d in decoded:
+        if d.name == "HIL_Clock":
+            clock, since = int(d.signals["HIL_Clock_Tick"]), 0
+        elif d.name == "VEH_BrakePressure":
+            since += 1
+            if clock is not None:
+                j = clock * ratio + since
+            else:
+                j += ((d.counter - frames[-1].counter) % 16 or 16) if frames else 1  # type: ignore[operator]
+            frames.append(d)
+            index.append(j)
+    p_act = np.array([[d.signals[f"VEH_P_{w}"] for w in WHEELS] for d in frames], dtype=float).reshape(-1, 4)
     reqs: list[tuple[float, tuple]] = []
     active_pairs: list[tuple[bool, tuple]] = []
     last_p: tuple | None = None
@@ -367,7 +381,7 @@ def _pressure(
     inconsistent = sum(1 for act, p in active_pairs if act != any(v > 0.0 for v in p))
     # rates of the actual pressures (one quantum of 0.1 bar per sample allowed on top)
     if p_act.shape[0] >= 2:
-        dp = np.diff(p_act, axis=0) / cycle
+        dp = np.diff(p_act, axis=0) / (np.diff(np.array(index, dtype=float)) * cycle)[:, None]
         build, release = float(dp.max()), float(-dp.min())
     else:
         build = release = 0.0
@@ -381,7 +395,7 @@ def _pressure(
         "limit_bar_per_s": rel_lim,
     }
     # requests as a zero-order hold on the sensor time axis
-    t_act = np.arange(p_act.shape[0]) * cycle
+    t_act = np.array(index, dtype=float) * cycle
     req_at = _hold(reqs, t_act)
     # no pressure while inactive: requests all 0 for longer than the release time
     zero_since = _zero_since(reqs, t_act)
@@ -478,15 +492,14 @@ def identify_delay_lag(
     up, down = limits.build_rate_bar_per_s * dt, limits.release_rate_bar_per_s * dt
     shift = np.round(dd / dt).astype(int)
     p = np.zeros((dd.size, 4))
-    sample_every = round((t_act[1] - t_act[0]) / dt)
+    sample_at = {round(t / dt): s for s, t in enumerate(t_act)}
     err = np.zeros(dd.size)
     n_samples = 0
     for i in range(n_fine):
-        if i % sample_every == 0:
-            s = i // sample_every
-            if s < p_act.shape[0]:
-                err += ((p - p_act[s]) ** 2).sum(axis=1)
-                n_samples += 4
+        s = sample_at.get(i)
+        if s is not None:
+            err += ((p - p_act[s]) ** 2).sum(axis=1)
+            n_samples += 4
         src = i - shift
         cmd = np.where((src >= 0)[:, None], req_fine[np.clip(src, 0, n_fine - 1)], 0.0)
         cmd = np.clip(cmd, 0.0, limits.p_max_unit_bar)

@@ -242,3 +242,13 @@ def test_report_section_for_bus_series_only(tmp_path):
     html = report_section(tmp_path, {**summarize(runs), "recording": {"log": "bus.log", "lost_frames": 0}})
     assert "bus_timing.png" in html and (tmp_path / "plots" / "bus_timing.png").stat().st_size > 1000
     assert "delay_and_lag" in html and "missed_deadlines" in html
+
+
+def test_a_frame_missing_from_the_log_does_not_shift_the_pressure_time_axis():
+    frames = synth()
+    pressure = [i for i, f in enumerate(frames) if f.arbitration_id == 0x103]
+    del frames[pressure[40]]  # lost by the recorder in the middle of the first pulse
+    r = run_checks(frames)
+    assert r.timing.counter_breaks["VEH_BrakePressure"] == 1
+    assert r.pressure.checks["delay_and_lag"]["pass"] is True
+    assert r.pressure.checks["build_rate"]["pass"] is True
