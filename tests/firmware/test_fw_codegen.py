@@ -150,13 +150,3 @@ def test_module_entry_point(tmp_path):
     )
     summary = json.loads(proc.stdout)
     assert summary["law_hash"] == artifact.synthetic_law().law_hash and summary["ops"]["depth_max"] == 3
-
-
-def test_committed_generated_files_are_up_to_date():
-    """firmware_c/generated must be the export of the committed law artifact."""
-    if not codegen.DEFAULT_LAW.exists():
-        pytest.skip("no committed law artifact (ecu/explicit/law.json) yet")
-    gen = codegen.generate_file(codegen.DEFAULT_LAW)
-    assert gen.is_current(codegen.DEFAULT_OUT), (
-        f"firmware_c/generated is not the export of law {gen.law_hash}: run brakehil codegen"
-    )

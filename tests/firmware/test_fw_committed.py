@@ -25,13 +25,17 @@ def law() -> artifact.Law:
 
 
 @pytest.fixture(scope="module")
+def gen(law) -> codegen.GeneratedLaw:
+    return codegen.generate(law)
+
+
+@pytest.fixture(scope="module")
 def fw(law) -> Firmware:
     subprocess.run(["make", "-s", "-C", str(FIRMWARE_DIR)], check=True, capture_output=True)
     return Firmware(expected_law_hash=law.law_hash)
 
 
-def test_generated_tables_are_current(law):
-    gen = codegen.generate(law)
+def test_generated_tables_are_current(law, gen):
     assert gen.is_current(codegen.DEFAULT_OUT), (
         f"firmware_c/generated is stale for {law.law_hash}: run brakehil codegen"
     )
@@ -56,7 +60,6 @@ def test_c_equals_python_on_200k_random_points(law, fw):
     assert seen["ok"] > 150_000
 
 
-def test_the_law_is_within_the_size_targets(law):
-    gen = codegen.generate(law)
+def test_the_law_is_within_the_size_targets(gen):
     assert gen.table_bytes <= 256 * 1024, f"{gen.table_bytes} table bytes (target 256 KiB)"
     assert np.isfinite(gen.ops.flops_worst)
