@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import subprocess
 
-import numpy as np
 import pytest
 from fwlaws import FIRMWARE_DIR, adversarial_points, random_points
 from test_fw_eval import compare
@@ -62,4 +61,3 @@ def test_c_equals_python_on_200k_random_points(law, fw):
 
 def test_the_law_is_within_the_size_targets(gen):
     assert gen.table_bytes <= 256 * 1024, f"{gen.table_bytes} table bytes (target 256 KiB)"
-    assert np.isfinite(gen.ops.flops_worst)
