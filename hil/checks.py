@@ -338,17 +338,22 @@ def _pressure(
 ) -> PressureResult:
     cycle = (codec.message("VEH_BrakePressure").cycle_time or 10) * 1e-3
     # Sample index of each actual-pressure frame, robust to frames missing from the log: after
-    # HIL_Clock k (sent right after the tick's sensor frames) the n-th frame is sample k * ratio + n;
-    # without clock frames, the rolling counter's steps.
+    # HIL_Clock k (sent right after the tick's sensor frames) the n-th frame is sample k * ratio + n
+    # (a frame that cannot be placed so is left out); without clock frames, the rolling counter's steps.
     ratio = round(limits.period_s / cycle)
     frames, index = [], []
-    clock, since, j = None, 0, -1
+    clock, since, j, last_counter, in_sync = None, 0, -1, None, True
     for d in decoded:
         if d.name == "HIL_Clock":
-            clock, since = int(d.signals["HIL_Clock_Tick"]), 0
+            clock, since, in_sync = int(d.signals["HIL_Clock_Tick"]), 0, True
         elif d.name == "VEH_BrakePressure":
             since += 1
+            gap = last_counter is not None and (d.counter - last_counter) % 16 != 1  # type: ignore[operator]
+            last_counter = d.counter
             if clock is not None:
+                in_sync = in_sync and not gap and since <= ratio
+                if not in_sync:
+                    continue  # frames are missing before this one: it cannot be placed until the next clock
                 j = clock * ratio + since
             else:
                 j += ((d.counter - frames[-1].counter) % 16 or 16) if frames else 1  # type: ignore[operator]
@@ -415,8 +420,18 @@ def _pressure(
         "last_actual_bar": end_act,
     }
     delay_ms = tau_ms = None
-    if hi >= limits.min_excitation_bar and p_act.shape[0] > 10:
-        d, tau, rms = identify_delay_lag(t_act, req_at, p_act, limits, reqs)
+    # samples whose request history is incomplete in the log (a tick without its request) are not fitted
+    missing = [
+        k * limits.period_s
+        for k in range(min(t_req, default=0), max(t_req, default=-1) + 1)
+        if k not in t_req
+    ]
+    horizon = limits.delay_s + 5.0 * limits.tau_s + limits.period_s
+    usable = np.ones(t_act.size, dtype=bool)
+    for tm in missing:
+        usable &= ~((t_act >= tm) & (t_act <= tm + horizon))
+    if hi >= limits.min_excitation_bar and usable.sum() > 10:
+        d, tau, rms = identify_delay_lag(t_act, req_at, p_act, limits, reqs, usable=usable)
         delay_ms, tau_ms = d * 1e3, tau * 1e3
         ok = (
             abs(d - limits.delay_s) <= limits.delay_tol_s + (1e-3 if mode == "realtime" else 0.0)
@@ -473,6 +488,8 @@ def identify_delay_lag(
     p_act: np.ndarray,
     limits: CheckLimits,
     reqs: list[tuple[float, tuple]],
+    *,
+    usable: np.ndarray | None = None,
 ) -> tuple[float, float, float]:
     """Grid search for the pure delay and the first-order time constant that explain the log.
 
@@ -492,7 +509,7 @@ def identify_delay_lag(
     up, down = limits.build_rate_bar_per_s * dt, limits.release_rate_bar_per_s * dt
     shift = np.round(dd / dt).astype(int)
     p = np.zeros((dd.size, 4))
-    sample_at = {round(t / dt): s for s, t in enumerate(t_act)}
+    sample_at = {round(t / dt): s for s, t in enumerate(t_act) if usable is None or usable[s]}
     err = np.zeros(dd.size)
     n_samples = 0
     for i in range(n_fine):
