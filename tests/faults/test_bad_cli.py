@@ -1,0 +1,126 @@
+"""CLI misuse and corrupt recordings: a usage error (exit 2) that says what was wrong, never a traceback.
+
+The commands run in-process through ``hil.cli.main`` (as the console script does):
+an exception other than the clean ``SystemExit`` would fail the test with the very
+traceback a user must not see.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from dbc.codec import Codec
+from hil.cli import SUBCOMMANDS, main
+
+
+def usage_error(capsys, argv: list[str]) -> str:
+    """Run ``brakehil ARGV``; it must exit with status 2; returns stderr."""
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    err = capsys.readouterr().err
+    assert info.value.code == 2, (argv, info.value.code, err)
+    assert "Traceback" not in err
+    return err
+
+
+def test_no_subcommand(capsys):
+    assert "required" in usage_error(capsys, [])
+
+
+def test_unknown_subcommand(capsys):
+    assert "invalid choice: 'melt'" in usage_error(capsys, ["melt"])
+
+
+@pytest.mark.parametrize("name", SUBCOMMANDS)
+def test_every_subcommand_rejects_an_unknown_option(capsys, name):
+    err = usage_error(capsys, [name, "--no-such-option"])
+    assert "unrecognized arguments: --no-such-option" in err or "the following arguments are required" in err
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["bench", "--only", "nope"], "invalid choice: 'nope'"),
+        (["codegen", "--storage", "int128"], "invalid choice: 'int128'"),
+        (["series"], "the following arguments are required: --out"),
+        (["series", "--out", "OUT", "--bus", "carrier-pigeon"], "invalid choice: 'carrier-pigeon'"),
+        (["series", "--out", "OUT", "--a-deg", "-4"], "--a-deg -4.0: must be in (0, 360] deg"),
+        (["series", "--out", "OUT", "--amplitudes", " , "], "--amplitudes: empty list"),
+        (["series", "--out", "OUT", "--a-deg", "25", "--amplitudes", "4.0X"], "4.0X"),
+        (["series", "--out", "OUT", "--compare", "NOWHERE"], "--compare"),
+        (["sim", "--out", "OUT"], "the following arguments are required: --amplitude"),
+        (["sim", "--out", "OUT", "--a-deg", "25", "--amplitude", "lots"], "lots"),
+        (["sim", "--out", "OUT", "--mode", "slow"], "invalid choice: 'slow'"),
+        (["ecu", "--bus", "udp", "--channel", "10.0.0.1:80"], "expected an IPv4 multicast GROUP[:PORT]"),
+        (["ecu", "--controller", "clairvoyant"], "invalid choice: 'clairvoyant'"),
+        (["plant", "--bus", "virtual", "--duration", "-1"], "--duration -1.0: must be in (0, 3600] s"),
+        (["plant", "--bus", "udp", "--channel", "239.1.1.1:99999"], "expected an IPv4 multicast"),
+        (["check"], "the following arguments are required: LOG"),
+        (["check", "NOWHERE.log"], "cannot read"),
+        (["faults"], "the following arguments are required: --json"),
+        (["faults", "--json", "F.json", "--only", "meteor"], "--only: unknown case(s) meteor"),
+        (["faults", "--json", "F.json", "--only", ","], "--only: unknown case(s) (empty list)"),
+        (["faults", "--json", "F.json", "--controller", "oracle"], "invalid choice: 'oracle'"),
+    ],
+    ids=lambda v: " ".join(v) if isinstance(v, list) else None,
+)
+def test_bad_values_are_usage_errors(capsys, tmp_path, monkeypatch, argv, fragment):
+    monkeypatch.chdir(tmp_path)  # relative OUT/NOWHERE paths land in the test's directory
+    assert fragment in usage_error(capsys, argv)
+
+
+def test_faults_json_into_a_directory(capsys, tmp_path):
+    assert "is a directory" in usage_error(capsys, ["faults", "--json", str(tmp_path), "--only", "crc"])
+
+
+# -- corrupt recordings --------------------------------------------------------------------
+def _good_lines(n: int = 3) -> list[str]:
+    codec = Codec()
+    out = []
+    for k in range(n):
+        f = codec.encode("VEH_Steering", {"VEH_SWA": 1.0 * k, "VEH_SWA_Rate": 0.0})
+        out.append(f"({1000.0 + 0.01 * k:.6f}) vcan0 {f.arbitration_id:03X}#{bytes(f.data).hex().upper()}")
+    return out
+
+
+@pytest.mark.parametrize(
+    ("bad", "reason"),
+    [
+        ("(abc) vcan0 100#0011", "timestamp is not a number"),
+        ("1000.5 vcan0 100#0011", "expected '(TIMESTAMP) INTERFACE ID#DATA'"),
+        ("(1000.5) vcan0 1000011", "no '#' between identifier and data"),
+        ("(1000.5) vcan0 100#00ZZ", "identifier or data is not hexadecimal"),
+        ("(1000.5) vcan0 100#00112233445566778899", "10 data bytes (classic CAN carries at most 8)"),
+        ("(1000.5) vcan0 100##10011", "CAN FD and remote frames are not part of the brakehil DBC"),
+        ("(1000.5) vcan0 10#0011", "identifier must have 3 (standard) or 8 (extended) hex digits"),
+        ("(1000.5) vcan0", "expected '(TIMESTAMP) INTERFACE ID#DATA'"),
+    ],
+)
+def test_corrupt_candump_line_is_named(capsys, tmp_path, bad, reason):
+    lines = _good_lines()
+    lines.insert(2, bad)  # line 3
+    log = tmp_path / "bus.log"
+    log.write_text("\n".join(lines) + "\n")
+    err = usage_error(capsys, ["check", str(log)])
+    assert f"{log}: line 3: {reason}" in err
+
+
+def test_binary_file_given_as_a_log(capsys, tmp_path):
+    log = tmp_path / "bus.log"
+    log.write_bytes(("\n".join(_good_lines()) + "\n").encode() + b"\x89PNG\r\n\x00\xff")
+    err = usage_error(capsys, ["check", str(log)])
+    assert str(log) in err and "not a text candump log (byte" in err
+
+
+def test_corrupt_blf_log(capsys, tmp_path):
+    log = tmp_path / "bus.blf"
+    log.write_bytes(b"LOGG\x00\x01garbage" * 4)
+    err = usage_error(capsys, ["check", str(log)])
+    assert str(log) in err and "cannot read .blf log" in err
+
+
+def test_a_valid_log_is_not_a_usage_error(capsys, tmp_path):
+    log = tmp_path / "bus.log"
+    log.write_text("\n".join(_good_lines()) + "\n")
+    assert main(["check", str(log)]) in (0, 1)  # a verdict, not an error
+    assert "check:" in capsys.readouterr().out
