@@ -5,8 +5,10 @@ VENV := .venv
 PY := $(VENV)/bin/python
 BRAKEHIL := $(VENV)/bin/brakehil
 OUT ?= out/hil
-# Debian packages the project needs (installed only when missing).
-DEB_PACKAGES := gcc make
+# Debian packages the project needs (installed only when missing): the C toolchain for firmware_c,
+# cppcheck (static analysis test), the Cortex-M4F cross toolchain (MCU build and its flash/RAM figures),
+# can-utils (candump/canplayer) and iproute2. tools/vcan-vm installs its own (QEMU, busybox, kernel).
+DEB_PACKAGES := gcc make cppcheck gcc-arm-none-eabi libnewlib-arm-none-eabi can-utils iproute2
 
 .PHONY: setup deb venv firmware test test-slow test-vcan hil lint clean
 
