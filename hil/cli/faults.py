@@ -5,8 +5,9 @@ segments during a sine-with-dwell run at 5A (udp transport; lockstep where only
 the frame sequence matters, realtime for delay, flood and kill -9). The JSON
 holds per case ``fault, injected, detected, detection_ms, safe_state_ms,
 recovered, unsafe_requests, lost_frames`` and more, and a summary. Exit status 0
-when every fault was detected, nothing unsafe was requested and no frame was
-lost; 1 otherwise.
+when every fault with a defined reaction (ecu/SAFETY.md) was detected, nothing
+unsafe was requested and no frame was lost; 1 otherwise. Faults without a defined
+reaction (a stuck value behind intact E2E) are reported, detected or not.
 """
 
 from __future__ import annotations
@@ -74,10 +75,13 @@ def run(args: argparse.Namespace) -> int:
             f"{num(r.safe_state_ms):>8}{str(r.recovered)[:5]:>5}{r.unsafe_requests:>7}{r.lost_frames:>5}"
         )
     s = result.summary()
+    fmt = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
     print(
-        f"{s['detected']}/{s['classes']} detected, worst detection {s['worst_detection_ms']} ms, "
-        f"worst safe state {s['worst_safe_state_ms']} ms, unsafe {s['unsafe_requests']}, "
-        f"lost {s['lost_frames']}; recordings in {work}; results in {args.json}"
+        f"{s['detected']}/{s['classes']} detected (not detected: {', '.join(s['not_detected']) or 'none'}); "
+        f"worst detection {fmt(s['worst_detection_ms'])} ms, worst time to safe state "
+        f"{fmt(s['worst_safe_state_ms'])} ms; unsafe requests {s['unsafe_requests']}; "
+        f"lost frames {s['lost_frames']}"
     )
-    ok = not s["not_detected"] and s["unsafe_requests"] == 0 and s["lost_frames"] == 0
+    print(f"recordings in {work}; results in {args.json}")
+    ok = not s["not_detected_with_defined_reaction"] and s["unsafe_requests"] == 0 and s["lost_frames"] == 0
     return 0 if ok else 1

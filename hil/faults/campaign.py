@@ -180,14 +180,23 @@ class CampaignResult:
         c = self.cases
         det = [r.detection_ms for r in c if r.detection_ms is not None]
         safe = [r.safe_state_ms for r in c if r.safe_state_ms is not None]
+        by_mode = {
+            m: max((r.detection_ms for r in c if r.mode == m and r.detection_ms is not None), default=None)
+            for m in (L, R)
+        }
         return {
             "controller": self.controller,
             "bitrate_bps": BITRATE_BPS,
             "classes": len(c),
+            "classes_with_defined_reaction": sum(r.reaction != "none_defined" for r in c),
             "injected": sum(r.injected for r in c),
             "detected": sum(r.detected for r in c),
             "not_detected": [r.fault for r in c if not r.detected],
+            "not_detected_with_defined_reaction": [
+                r.fault for r in c if not r.detected and r.reaction != "none_defined"
+            ],
             "worst_detection_ms": max(det) if det else None,
+            "worst_detection_ms_by_mode": by_mode,
             "worst_safe_state_ms": max(safe) if safe else None,
             "unsafe_requests": sum(r.unsafe_requests for r in c),
             "ramp_violations": sum(r.ramp_violations for r in c),
@@ -421,22 +430,26 @@ class _Action(threading.Thread):
         self.loop, self.fault, self.t0, self.run_cmd, self.duration_s = loop, fault, t0, run_cmd, duration_s
         self.onset_s: float | None = None
         self.end_s: float | None = None
-        self.stop_event = threading.Event()
         self.killed_pid: int | None = None
 
     def run(self) -> None:
         f = self.fault
         if f is None or f.kind not in ("flood", "kill_ecu", "kill_plant"):
             return
+        loop = self.loop
+        if f.kind == "flood":  # the flood process starts now and waits for the onset itself
+            loop.gateway.flood(
+                spec=loop.ecu_spec,
+                frame_id=FLOOD_ID,
+                rate_hz=flood_rate_hz(loop.codec, f.load),
+                start=self.t0 + f.start_s,
+                until=self.t0 + f.end_s,
+            )
+            self.end_s = f.end_s
+            return
         _sleep_until(self.t0 + f.start_s)
         self.onset_s = time.monotonic() - self.t0
-        loop = self.loop
-        if f.kind == "flood":
-            rate = flood_rate_hz(loop.codec, f.load)
-            loop.gateway.flood(
-                frame_id=FLOOD_ID, rate_hz=rate, until_monotonic=self.t0 + f.end_s, stop=self.stop_event
-            )
-        elif f.kind == "kill_ecu":
+        if f.kind == "kill_ecu":
             assert loop.ecu is not None
             self.killed_pid = loop.ecu.proc.pid
             os.kill(loop.ecu.proc.pid, signal.SIGKILL)
@@ -573,6 +586,8 @@ def evaluate(
     reaction = fault.reaction if fault else "none"
     acted = fault is not None and fault.kind in ("flood", "kill_ecu", "kill_plant")
     onset = action.onset_s if acted else log.onset_s
+    if fault is not None and fault.kind == "flood":  # the first flood frame on the ECU segment
+        onset = next((f.timestamp - wall0 for f in frames_e if f.arbitration_id == FLOOD_ID), None)
     injected = fault is not None and onset is not None
     end = None
     if fault is not None and onset is not None:
@@ -622,7 +637,12 @@ def evaluate(
         detail["failsafe_at_s"] = det.t_failsafe
         detail["requests_resume_s"] = resume
         detail.update(_failsafe_figures(plant_trace, det.t_failsafe, resume if resume is not None else end))
-    if log.beyond_tolerance_s is not None and det.detection_ms is not None and onset is not None:
+    if (
+        fault is not None
+        and fault.share < 1.0
+        and log.beyond_tolerance_s is not None
+        and det.detection_ms is not None
+    ):
         # single losses are within E2EMaxDeltaCounter by design; the first loss beyond it
         detail["beyond_tolerance_s"] = log.beyond_tolerance_s
         detail["detection_after_tolerance_ms"] = det.detection_ms - (log.beyond_tolerance_s - onset) * 1e3

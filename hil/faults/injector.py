@@ -23,6 +23,7 @@ or a truncated frame is the fault itself.
 from __future__ import annotations
 
 import heapq
+import multiprocessing
 import random
 import threading
 import time
@@ -31,6 +32,7 @@ from dataclasses import dataclass, field
 import can
 
 from dbc import e2e
+from dbc.bus import BusSpec, open_bus
 from dbc.codec import Codec
 
 # What the gateway does to the frames of the target message while the fault is active.
@@ -326,26 +328,48 @@ class Gateway:
         return _copy(msg, data=bytes(data))
 
     # -- flood ----------------------------------------------------------------------------
-    def flood(self, *, frame_id: int, rate_hz: float, until_monotonic: float, stop: threading.Event) -> None:
-        """Send ``rate_hz`` frames per second on the ECU segment until ``until_monotonic``
-        (an absolute schedule in 1 ms batches, so the rate holds however the thread is woken)."""
-        t_start = time.monotonic()
-        sent = 0
-        payload = bytes(8)  # all-zero data: the longest stuffed frame, the heaviest load
-        while not stop.is_set():
-            now = time.monotonic()
-            if now >= until_monotonic:
-                break
-            due = int((now - t_start) * rate_hz) + 1
-            while sent < due:
-                self.ecu_bus.send(can.Message(arbitration_id=frame_id, is_extended_id=False, data=payload))
-                sent += 1
-            time.sleep(0.001)
+    def flood(self, *, spec: BusSpec, frame_id: int, rate_hz: float, start: float, until: float) -> int:
+        """Flood the ECU segment with ``rate_hz`` frames per second from ``start`` to ``until``
+        (monotonic clock, shared by every process on this host).
+
+        The sender is a process of its own, so the harness's recorders and this gateway
+        (threads under one interpreter lock) do not slow it down; it is started before
+        ``start`` and waits for it. Returns the frames it sent (also booked in the log).
+        """
+        ctx = multiprocessing.get_context("spawn")
+        result = ctx.Queue()
+        proc = ctx.Process(target=_flood, args=(spec, frame_id, rate_hz, start, until, result), daemon=True)
+        proc.start()
+        try:
+            sent = int(result.get(timeout=max(until - time.monotonic(), 0.0) + 30.0))
+        finally:
+            proc.join(timeout=5.0)
+            if proc.is_alive():
+                proc.kill()
         with self._lock:
             self.log.flood_frames += sent
             _bump(self.log.forwarded_to_ecu, frame_id, sent)
-            if sent:
-                self.log.affected += sent
+            self.log.affected += sent
+        return sent
+
+
+def _flood(spec: BusSpec, frame_id: int, rate_hz: float, start: float, until: float, result) -> None:
+    """The flood process: an absolute schedule in 1 ms batches (the rate holds however it is woken)."""
+    bus = open_bus(spec)
+    sent = 0
+    payload = bytes(8)  # all-zero data: the longest stuffed frame, the heaviest load
+    try:
+        while (wait := start - time.monotonic()) > 0:
+            time.sleep(min(wait, 0.01))
+        while (now := time.monotonic()) < until:
+            due = int((now - start) * rate_hz) + 1
+            while sent < due:
+                bus.send(can.Message(arbitration_id=frame_id, is_extended_id=False, data=payload))
+                sent += 1
+            time.sleep(0.0005)
+    finally:
+        bus.shutdown()
+        result.put(sent)
 
 
 class _Call(can.Listener):
