@@ -21,7 +21,7 @@ from ecu.node import MODE_ACTIVE, MODE_DEGRADED, EcuNode
 from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
 from hil import settings
-from hil.faults.injector import UNKNOWN_IDS, Fault, Gateway, frame_bits
+from hil.faults.injector import UNKNOWN_IDS, Fault, Gateway, InjectionLog, frame_bits
 
 CONFIG = settings.load(NodeConfig, ECU_CONFIG)
 SUP = CONFIG.supervision
@@ -320,9 +320,37 @@ def test_flood_rate_reaches_the_declared_load():
 
 
 def test_marker_restarts_the_time_base():
-    rig = Rig(None)
+    """A new run (HIL_Run START) puts the next frame of every message back at t = 0."""
+    fault = Fault("crc", "crc", "lockstep", "degraded", 0.0, 0.01, message="VEH_Steering")
+    rig = Rig(fault)
     rig.run(3)
+    assert rig.gw.log.affected == 1  # only the first steering frame (t = 0) is in the window
     rig.marker(start=True)
     assert rig.gw._index == {}
-    assert isinstance(rig.gw._by_id[rig.codec.message("HIL_Run").frame_id].name, str)
-    assert isinstance(can.Message(), can.Message)
+    rig.run(1)
+    assert rig.gw.log.affected == 2  # the first frame of the new run is at t = 0 again
+
+
+def test_lost_frame_accounting_sees_a_missing_and_an_extra_frame():
+    from hil.faults.campaign import _Action, _lost_frames
+
+    codec = Codec()
+    log = InjectionLog()
+    steering = codec.message("VEH_Steering").frame_id
+    request = codec.message("ESC_BrakeRequest").frame_id
+    marker = codec.message("HIL_Run").frame_id
+    log.forwarded_to_ecu = {steering: 3}
+    log.forwarded_to_plant = {request: 2}
+    frames_p = [
+        can.Message(arbitration_id=i)
+        for i in (marker, steering, steering, steering, request, request, marker)
+    ]
+    frames_e = [can.Message(arbitration_id=i) for i in (steering, steering, steering, request, request)]
+    plant = {"sent": {"VEH_Steering": 3}}
+    ecu = {"sent": {"ESC_BrakeRequest": 2}}
+    action = _Action.__new__(_Action)
+    action.fault, action.onset_s = None, None
+    assert _lost_frames(frames_p, frames_e, plant, ecu, log, codec, action, 0.0) == (0, 0)
+    assert _lost_frames(frames_p, frames_e[1:], plant, ecu, log, codec, action, 0.0) == (1, 0)
+    extra = [*frames_e, can.Message(arbitration_id=request)]
+    assert _lost_frames(frames_p, extra, plant, ecu, log, codec, action, 0.0) == (0, 1)
