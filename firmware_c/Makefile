@@ -4,7 +4,8 @@
 #   make asan         build/libenmpc_asan.so   the same with AddressSanitizer + UBSan (tests)
 #   make bench        build/enmpc_bench        native timing loop (brakehil bench)
 #   make mcu          build/mcu/enmpc_mcu.elf  Cortex-M4F cross-build (arm-none-eabi-gcc), prints flash/RAM
-#   make cppcheck     static analysis, must be clean (suppressions justified in cppcheck.supp)
+#   make cppcheck     static analysis incl. the MISRA C:2012 addon, must be clean
+#                     (suppressions justified next to them or in cppcheck.supp)
 #
 # GEN_DIR selects the generated tables (default: the committed law); BUILD_DIR the output
 # directory. Tests build synthetic laws with GEN_DIR=... BUILD_DIR=... .
@@ -70,10 +71,15 @@ mcu: $(SRCS) $(HDRS) mcu/main.c Makefile
 	@echo "stack, sum over all controller functions (an upper bound: no recursion):"
 	@ls $(MCU_DIR)/*.su | grep -v '/main\.su$$' | xargs cat | awk '{s += $$(NF-1)} END {print "stack_bytes_bound", s}'
 
+# General checks on everything; the MISRA C:2012 addon on the controller itself (src + tables;
+# the host bench program uses stdio and is not controller code).
 cppcheck:
 	cppcheck --quiet --std=c99 --enable=warning,style,performance,portability,unusedFunction \
 	  --error-exitcode=1 --inline-suppr --suppressions-list=cppcheck.supp \
 	  -Iinclude -Isrc -I$(GEN_DIR) -DENMPC_STORAGE_DOUBLE src $(GEN_DIR)/enmpc_law_data.c bench mcu
+	cppcheck --quiet --std=c99 --addon=misra --error-exitcode=1 --inline-suppr \
+	  --suppressions-list=cppcheck.supp -Iinclude -Isrc -I$(GEN_DIR) -DENMPC_STORAGE_DOUBLE \
+	  src $(GEN_DIR)/enmpc_law_data.c
 
 clean:
 	rm -rf $(BUILD_DIR)

@@ -3,6 +3,7 @@
  * @brief Identity and size of the compiled law (for the binding's checks and the benchmark).
  */
 #include <errno.h>
+#include <stddef.h>
 
 #include "enmpc_internal.h"
 
@@ -15,8 +16,10 @@ const char *enmpc_law_hash(void)
 /* cppcheck-suppress unusedFunction */
 int enmpc_info(enmpc_info_t *info_p)
 {
-    if (info_p == 0) {
-        return -EINVAL;
+    int rc = 0;
+
+    if (info_p == NULL) {
+        rc = -EINVAL;
     } else {
         info_p->abi_version = ENMPC_ABI_VERSION;
         info_p->n_nodes = ENMPC_N_NODES;
@@ -33,5 +36,5 @@ int enmpc_info(enmpc_info_t *info_p)
         info_p->sizeof_output = (uint32_t)sizeof(enmpc_output_t);
         info_p->sizeof_input = (uint32_t)sizeof(enmpc_input_t);
     }
-    return 0;
+    return rc;
 }

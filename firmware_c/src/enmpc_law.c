@@ -4,6 +4,7 @@
  */
 #include <errno.h>
 #include <math.h>
+#include <stddef.h>
 
 #include "enmpc_internal.h"
 
@@ -118,81 +119,82 @@ static uint32_t enmpc_map_to_half(const double x_in[ENMPC_N_PARAMS], double x[EN
     return flags;
 }
 
-int enmpc_law_evaluate(const double x_p[ENMPC_N_PARAMS], const double u_prev[ENMPC_N_OUTPUTS],
-                       enmpc_eval_t *res_p)
+/** Layers 1-3 on valid pointers. */
+static void enmpc_evaluate(const double x_p[ENMPC_N_PARAMS], const double u_prev[ENMPC_N_OUTPUTS],
+                           enmpc_eval_t *res_p)
 {
-    double x[ENMPC_N_PARAMS];
-    double u_law[ENMPC_N_OUTPUTS];
-    double u[ENMPC_N_OUTPUTS];
-    uint32_t law = 0u;
-    uint32_t i;
-
-    if ((x_p == 0) || (u_prev == 0) || (res_p == 0)) {
-        return -EINVAL;
-    } else {
-        res_p->partition = -1;
-        res_p->region = -1;
-        res_p->flags = 0u;
-        res_p->nodes_visited = 0u;
-        res_p->rows_scanned = 0u;
-    }
+    res_p->partition = -1;
+    res_p->region = -1;
+    res_p->flags = 0u;
+    res_p->nodes_visited = 0u;
+    res_p->rows_scanned = 0u;
 
     if (enmpc_all_finite(x_p, ENMPC_N_PARAMS) == 0) {
         res_p->flags |= ENMPC_FLAG_NAN_INPUT;
         enmpc_fallback(u_prev, res_p);
-        return 0;
     } else {
+        double x[ENMPC_N_PARAMS];
+        uint32_t law = 0u;
         res_p->flags |= enmpc_map_to_half(x_p, x);
-    }
-
-    res_p->partition = enmpc_tree_find(x, &res_p->nodes_visited);
-    if (res_p->partition < 0) {
-        res_p->flags |= ENMPC_FLAG_NO_REGION;
-        enmpc_fallback(u_prev, res_p);
-        return 0;
-    } else {
-        res_p->region = enmpc_region_find(res_p->partition, x, &res_p->rows_scanned, &law);
-    }
-    if (res_p->region < 0) {
-        res_p->flags |= ENMPC_FLAG_NO_REGION;
-        enmpc_fallback(u_prev, res_p);
-        return 0;
-    } else {
-        enmpc_affine_eval(law, x, u_law);
-    }
-
-    if ((res_p->flags & ENMPC_FLAG_MIRRORED) != 0u) {
-        for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
-            u[i] = u_law[enmpc_sym_swap[i]];
+        res_p->partition = enmpc_tree_find(x, &res_p->nodes_visited);
+        if (res_p->partition >= 0) {
+            res_p->region = enmpc_region_find(res_p->partition, x, &res_p->rows_scanned, &law);
+        } else {
+            res_p->region = -1;
         }
-    } else {
-        for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
-            u[i] = u_law[i];
+        if (res_p->region < 0) {
+            res_p->flags |= ENMPC_FLAG_NO_REGION;
+            enmpc_fallback(u_prev, res_p);
+        } else {
+            double u_law[ENMPC_N_OUTPUTS];
+            double u[ENMPC_N_OUTPUTS];
+            uint32_t i;
+            enmpc_affine_eval(law, x, u_law);
+            for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
+                if ((res_p->flags & ENMPC_FLAG_MIRRORED) != 0u) {
+                    u[i] = u_law[enmpc_sym_swap[i]];
+                } else {
+                    u[i] = u_law[i];
+                }
+            }
+            if (enmpc_feasible(u) == 0) {
+                res_p->flags |= ENMPC_FLAG_INFEASIBLE;
+                enmpc_fallback(u_prev, res_p);
+            } else if (enmpc_saturate(u, res_p->u) != 0) {
+                res_p->flags |= ENMPC_FLAG_SATURATED;
+            } else {
+                /* u used as is */
+            }
         }
     }
+}
 
-    if (enmpc_feasible(u) == 0) {
-        res_p->flags |= ENMPC_FLAG_INFEASIBLE;
-        enmpc_fallback(u_prev, res_p);
-    } else if (enmpc_saturate(u, res_p->u) != 0) {
-        res_p->flags |= ENMPC_FLAG_SATURATED;
+int enmpc_law_evaluate(const double x_p[ENMPC_N_PARAMS], const double u_prev[ENMPC_N_OUTPUTS],
+                       enmpc_eval_t *res_p)
+{
+    int rc = 0;
+
+    if ((x_p == NULL) || (u_prev == NULL) || (res_p == NULL)) {
+        rc = -EINVAL;
     } else {
-        /* u used as is */
+        enmpc_evaluate(x_p, u_prev, res_p);
     }
-    return 0;
+    return rc;
 }
 
 /* Entry point for Python (ctypes, ecu/firmware.py); no C caller by design. */
 /* cppcheck-suppress unusedFunction */
 int enmpc_law_evaluate_batch(uint32_t n, const double *x_p, const double *u_prev, enmpc_eval_t *res_p)
 {
-    if ((x_p == 0) || (u_prev == 0) || (res_p == 0)) {
-        return -EINVAL;
+    int rc = 0;
+
+    if ((x_p == NULL) || (u_prev == NULL) || (res_p == NULL)) {
+        rc = -EINVAL;
     } else {
         uint32_t k;
         for (k = 0u; k < n; k++) {
-            (void)enmpc_law_evaluate(&x_p[k * ENMPC_N_PARAMS], &u_prev[k * ENMPC_N_OUTPUTS], &res_p[k]);
+            enmpc_evaluate(&x_p[k * ENMPC_N_PARAMS], &u_prev[k * ENMPC_N_OUTPUTS], &res_p[k]);
         }
     }
-    return 0;
+    return rc;
 }

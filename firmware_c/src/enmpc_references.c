@@ -7,6 +7,7 @@
  */
 #include <errno.h>
 #include <math.h>
+#include <stddef.h>
 
 #include "enmpc_internal.h"
 
@@ -14,8 +15,10 @@
 
 int enmpc_references(const enmpc_input_t *in_p, enmpc_refs_t *refs_p)
 {
-    if ((in_p == 0) || (refs_p == 0)) {
-        return -EINVAL;
+    int rc = 0;
+
+    if ((in_p == NULL) || (refs_p == NULL)) {
+        rc = -EINVAL;
     } else {
         const double v = in_p->v_mps;
         const double delta = in_p->swa_rad / ENMPC_CTRL_STEERING_RATIO;
@@ -43,5 +46,5 @@ int enmpc_references(const enmpc_input_t *in_p, enmpc_refs_t *refs_p)
             refs_p->alpha_r_rad = (-in_p->beta_rad) + ((in_p->yaw_rate_radps * ENMPC_CTRL_LR_M) / v);
         }
     }
-    return 0;
+    return rc;
 }

@@ -29,9 +29,15 @@ static int enmpc_row_holds(uint32_t ref, const double x[ENMPC_N_PARAMS])
                            + ((double)a_p[3] * x[3]);
         const double b = (double)enmpc_hp_b[hp];
         if ((ref & 1u) != 0u) {
-            holds = ((-dot) <= ((-b) + ENMPC_REGION_TOL)) ? 1 : 0;
+            if ((-dot) <= ((-b) + ENMPC_REGION_TOL)) {
+                holds = 1;
+            } else {
+                holds = 0;
+            }
+        } else if (dot <= (b + ENMPC_REGION_TOL)) {
+            holds = 1;
         } else {
-            holds = (dot <= (b + ENMPC_REGION_TOL)) ? 1 : 0;
+            holds = 0;
         }
     } else {
         holds = 0;
@@ -45,21 +51,13 @@ static int enmpc_region_holds(uint32_t r, const double x[ENMPC_N_PARAMS], uint32
     const uint32_t row_first = (uint32_t)enmpc_region_row_start[r];
     const uint32_t row_last = (uint32_t)enmpc_region_row_start[r + 1u];
     int inside = 1;
-    uint32_t k;
+    uint32_t k = 0u;
 
-    for (k = 0u; k < ENMPC_ROWS_PER_REGION_MAX; k++) {
-        const uint32_t row = row_first + k;
-        if ((row >= row_last) || (row >= ENMPC_N_ROW_REFS)) {
-            break;
-        } else {
-            *rows_p += 1u;
-            if (enmpc_row_holds((uint32_t)enmpc_row_ref[row], x) == 0) {
-                inside = 0;
-                break;
-            } else {
-                /* row holds: next row */
-            }
-        }
+    while ((inside != 0) && (k < ENMPC_ROWS_PER_REGION_MAX) && ((row_first + k) < row_last)
+           && ((row_first + k) < ENMPC_N_ROW_REFS)) {
+        *rows_p += 1u;
+        inside = enmpc_row_holds((uint32_t)enmpc_row_ref[row_first + k], x);
+        k++;
     }
     return inside;
 }
@@ -69,36 +67,35 @@ static int32_t enmpc_search_sequential(uint32_t first, uint32_t last, const doub
                                        uint32_t *rows_p)
 {
     int32_t found = -1;
-    uint32_t i;
+    uint32_t i = 0u;
 
-    for (i = 0u; i < ENMPC_REGIONS_PER_PARTITION_MAX; i++) {
+    while ((found < 0) && (i < ENMPC_REGIONS_PER_PARTITION_MAX) && ((first + i) < last)
+           && ((first + i) < ENMPC_N_REGIONS)) {
         const uint32_t r = first + i;
-        if ((r >= last) || (r >= ENMPC_N_REGIONS)) {
-            break;
-        } else if (enmpc_region_holds(r, x, rows_p) != 0) {
+        if (enmpc_region_holds(r, x, rows_p) != 0) {
             found = (int32_t)r;
-            break;
         } else {
             /* not in this region: next region */
         }
+        i++;
     }
     return found;
 }
 
-/** Search tree from @p root; candidates must lie in [first, last). @return the global region, or -1. */
-static int32_t enmpc_search_tree(uint32_t root, uint32_t first, uint32_t last, const double x[ENMPC_N_PARAMS],
-                                 uint32_t *rows_p)
+/** Descend the search tree from @p root. @return the leaf reached, or -1 for a malformed table. */
+static int32_t enmpc_tree_leaf_of(uint32_t root, const double x[ENMPC_N_PARAMS], uint32_t *rows_p)
 {
-    int32_t found = -1;
     int32_t leaf = -1;
     uint32_t node = root;
-    uint32_t step;
+    uint32_t step = 0u;
+    int done = 0;
 
-    /* Descent: at most ENMPC_BST_DEPTH_MAX tests; children have larger indices than
-     * their parent, so a malformed table ends the loop. */
-    for (step = 0u; step < ENMPC_BST_DEPTH_MAX; step++) {
+    /* At most ENMPC_BST_DEPTH_MAX tests; children have larger indices than their
+     * parent, so a malformed table ends the loop. */
+    while ((done == 0) && (step < ENMPC_BST_DEPTH_MAX)) {
         int32_t next;
         *rows_p += 1u;
+        step++;
         if (enmpc_row_holds((uint32_t)enmpc_bst_hp[node] & ~1u, x) != 0) {
             next = (int32_t)enmpc_bst_left[node];
         } else {
@@ -106,31 +103,36 @@ static int32_t enmpc_search_tree(uint32_t root, uint32_t first, uint32_t last, c
         }
         if (next < 0) {
             leaf = -next - 1;
-            break;
+            done = 1;
         } else if ((next <= (int32_t)node) || (next >= (int32_t)ENMPC_N_BST_NODES)) {
-            break;
+            done = 1;
         } else {
             node = (uint32_t)next;
         }
     }
+    return leaf;
+}
+
+/** Search tree from @p root; candidates must lie in [first, last). @return the global region, or -1. */
+static int32_t enmpc_search_tree(uint32_t root, uint32_t first, uint32_t last, const double x[ENMPC_N_PARAMS],
+                                 uint32_t *rows_p)
+{
+    int32_t found = -1;
+    const int32_t leaf = enmpc_tree_leaf_of(root, x, rows_p);
+
     if ((leaf >= 0) && (leaf < (int32_t)ENMPC_N_BST_LEAVES)) {
         const uint32_t c_first = (uint32_t)enmpc_bst_leaf_start[leaf];
         const uint32_t c_last = (uint32_t)enmpc_bst_leaf_start[leaf + 1];
-        uint32_t i;
-        for (i = 0u; i < ENMPC_BST_CANDS_MAX; i++) {
-            const uint32_t c = c_first + i;
-            uint32_t r;
-            if ((c >= c_last) || (c >= ENMPC_N_BST_CANDS)) {
-                break;
-            } else {
-                r = (uint32_t)enmpc_bst_cand[c];
-            }
+        uint32_t i = 0u;
+        while ((found < 0) && (i < ENMPC_BST_CANDS_MAX) && ((c_first + i) < c_last)
+               && ((c_first + i) < ENMPC_N_BST_CANDS)) {
+            const uint32_t r = (uint32_t)enmpc_bst_cand[c_first + i];
             if ((r >= first) && (r < last) && (enmpc_region_holds(r, x, rows_p) != 0)) {
                 found = (int32_t)r;
-                break;
             } else {
                 /* not this candidate */
             }
+            i++;
         }
     } else {
         found = -1;

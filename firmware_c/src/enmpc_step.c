@@ -4,6 +4,7 @@
  */
 #include <errno.h>
 #include <math.h>
+#include <stddef.h>
 
 #include "enmpc_internal.h"
 
@@ -43,8 +44,10 @@ static int enmpc_pressures(const double fx[ENMPC_N_OUTPUTS], double p_bar[ENMPC_
 
 int enmpc_init(enmpc_state_t *state_p)
 {
-    if (state_p == 0) {
-        return -EINVAL;
+    int rc = 0;
+
+    if (state_p == NULL) {
+        rc = -EINVAL;
     } else {
         uint32_t i;
         for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
@@ -58,29 +61,33 @@ int enmpc_init(enmpc_state_t *state_p)
         state_p->nan_count = 0u;
         state_p->inactive_count = 0u;
     }
-    return 0;
+    return rc;
 }
 
 /** Count an event without wrapping around. */
 static uint32_t enmpc_count(uint32_t counter)
 {
-    return (counter < UINT32_MAX) ? (counter + 1u) : counter;
+    uint32_t next = counter;
+
+    if (counter < UINT32_MAX) {
+        next = counter + 1u;
+    } else {
+        /* saturated */
+    }
+    return next;
 }
 
-int enmpc_step(enmpc_state_t *state_p, const enmpc_input_t *in_p, enmpc_output_t *out_p)
+/** The tick on valid pointers. */
+static void enmpc_tick(enmpc_state_t *state_p, const enmpc_input_t *in_p, enmpc_output_t *out_p)
 {
     enmpc_eval_t res;
     uint32_t i;
 
-    if ((state_p == 0) || (in_p == 0) || (out_p == 0)) {
-        return -EINVAL;
-    } else {
-        (void)enmpc_references(in_p, &out_p->refs);
-        out_p->x_p[0] = out_p->refs.e_radps;
-        out_p->x_p[1] = out_p->refs.alpha_r_rad;
-        out_p->x_p[2] = in_p->v_mps;
-        out_p->x_p[3] = out_p->refs.delta_rad;
-    }
+    (void)enmpc_references(in_p, &out_p->refs);
+    out_p->x_p[0] = out_p->refs.e_radps;
+    out_p->x_p[1] = out_p->refs.alpha_r_rad;
+    out_p->x_p[2] = in_p->v_mps;
+    out_p->x_p[3] = out_p->refs.delta_rad;
 
     if ((isfinite(in_p->v_mps) != 0) && (in_p->v_mps < ENMPC_CTRL_V_MIN_MPS)) {
         /* Passive below v_min: the references (18) are not meaningful near standstill. */
@@ -100,7 +107,7 @@ int enmpc_step(enmpc_state_t *state_p, const enmpc_input_t *in_p, enmpc_output_t
             x[i] = out_p->x_p[i];
         }
         if (enmpc_all_finite(inputs, ENMPC_N_PARAMS) == 0) {
-            /* A bad signal can make the references finite by accident (e.g. huge
+            /* A bad signal can make the references finite by accident (e.g. a huge
              * steering angle through atan); judge the raw inputs as well. */
             x[0] = NAN;
         } else {
@@ -155,5 +162,16 @@ int enmpc_step(enmpc_state_t *state_p, const enmpc_input_t *in_p, enmpc_output_t
     out_p->rows_scanned = res.rows_scanned;
     state_p->flags = res.flags;
     state_p->steps = enmpc_count(state_p->steps);
-    return 0;
+}
+
+int enmpc_step(enmpc_state_t *state_p, const enmpc_input_t *in_p, enmpc_output_t *out_p)
+{
+    int rc = 0;
+
+    if ((state_p == NULL) || (in_p == NULL) || (out_p == NULL)) {
+        rc = -EINVAL;
+    } else {
+        enmpc_tick(state_p, in_p, out_p);
+    }
+    return rc;
 }

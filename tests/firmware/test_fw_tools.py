@@ -48,7 +48,7 @@ def test_every_suppression_is_justified():
     ]
     text = (FIRMWARE_DIR / "cppcheck.supp").read_text()
     for entry in entries:
-        assert re.search(rf"// {re.escape(entry.split(':')[0])}: \S", text), (
+        assert re.search(rf"^// {re.escape(entry.split(':')[0])}\b.{{20,}}", text, re.M), (
             f"unjustified suppression {entry}"
         )
 
