@@ -212,6 +212,7 @@ class CampaignResult:
                     "lost_frames": b.lost_frames,
                     "overrun_ticks": b.extra["overrun_ticks"],
                     "plant_failsafe_steps": b.extra["plant_failsafe_steps"],
+                    "gateway_latency_ms": b.extra["gateway_latency_ms"],
                 }
                 for b in self.baselines
             ],
@@ -629,6 +630,8 @@ def evaluate(
         "law_fallback_ticks": sum("ESC_Fault_Law" in t.own_faults for t in ticks),
         **det.extra,
     }
+    if fault is None:  # a fault-free run: what the gateway itself adds, frame by frame
+        detail["gateway_latency_ms"] = _gateway_latency(frames_p, frames_e, codec)
     if fault is not None and fault.kind == "flood" and onset is not None:
         detail["bus_load"] = _load(frames_e, wall0, onset, onset + fault.duration_s)
         detail["flood_frames"] = log.flood_frames
@@ -792,6 +795,22 @@ def _failsafe_figures(plant_trace: Path, t_failsafe: float, end: float) -> dict:
         "p_act_max_at_failsafe_bar": float(np.interp(t_failsafe, t, p_act.max(axis=1))),
         "p_act_max_at_fault_end_bar": float(np.interp(end, t, p_act.max(axis=1))),
     }
+
+
+def _gateway_latency(frames_p, frames_e, codec: Codec) -> dict[str, float | None]:
+    """Receive time on the far segment minus on the near one, sensor frames (plant -> ECU) and
+    requests (ECU -> plant), p50/p99 in ms; the n-th frame of a message on one segment is the
+    n-th on the other (nothing is dropped or added without a fault)."""
+    out: dict[str, float | None] = {}
+    for name, near, far in (("VEH_Steering", frames_p, frames_e), ("ESC_BrakeRequest", frames_e, frames_p)):
+        fid = codec.message(name).frame_id
+        a = [f.timestamp for f in near if f.arbitration_id == fid]
+        b = [f.timestamp for f in far if f.arbitration_id == fid]
+        d = (np.array(b[: len(a)]) - np.array(a[: len(b)])) * 1e3
+        key = "to_ecu" if name.startswith("VEH") else "to_plant"
+        out[f"{key}_p50"] = float(np.percentile(d, 50)) if d.size else None
+        out[f"{key}_p99"] = float(np.percentile(d, 99)) if d.size else None
+    return out
 
 
 def _first_valid_request_after(frames_p, codec: Codec, t_from: float, period_s: float) -> float | None:
