@@ -65,7 +65,7 @@ mcu: $(SRCS) $(HDRS) mcu/main.c Makefile
 	$(ARM_CC) $(ARM_FLAGS) --specs=nosys.specs -Wl,--gc-sections -o $(MCU_DIR)/enmpc_mcu.elf \
 	  $(MCU_DIR)/*.o -lm
 	@echo "controller objects (law + evaluator; flash = text + data, RAM = data + bss):"
-	@ls $(MCU_DIR)/*.o | grep -v '/main\.o$$' | xargs $(ARM_SIZE) -t | tail -n 1
+	@ls $(MCU_DIR)/*.o | grep -v '/main\.o$$' | xargs $(ARM_SIZE) -t
 	@echo "linked image (with newlib start-up, libm, soft double):"
 	@$(ARM_SIZE) $(MCU_DIR)/enmpc_mcu.elf | tail -n 1
 	@echo "stack, sum over all controller functions (an upper bound: no recursion):"

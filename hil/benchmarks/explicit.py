@@ -20,6 +20,7 @@ whole box (widened by 10 % per side, so the clamping path is timed too) for the 
   benchmark's method; its own ``implicit_solve_ms_*`` are the same quantity on more points).
   ``speedup_vs_implicit`` = that p50 / ``explicit_eval_ns_p50``.
 - ``table_bytes``: the tables as compiled into the host library (double storage);
+  ``mcu_table_bytes``: the same tables in the MCU build (float storage);
   ``mcu_*``: the Cortex-M4F build (float storage) from ``arm-none-eabi-size``: flash = text + data
   of the controller's objects (evaluator + tables), RAM = data + bss + the stack bound (sum of
   every controller function's frame, from -fstack-usage; no recursion) + the state struct.
@@ -131,11 +132,13 @@ def _mcu(workdir: Path) -> dict[str, object]:
     if not (totals and image and stack):
         return {"mcu_flash_bytes": None, "mcu_ram_bytes": None, "mcu_note": f"unparsed size output: {out!r}"}
     text, data, bss = (int(v) for v in totals.groups())
+    tables = re.search(r"^\s*(\d+)\s+(\d+)\s+\d+\s+\d+\s+[0-9a-f]+\s+\S*enmpc_law_data\.o", out, re.M)
     state = 4 * 8 + 7 * 4 + 4  # enmpc_state_t on the M4F: u_prev[4] double, 7 uint32, padding to 8
     return {
         "mcu_flash_bytes": text + data,
         "mcu_ram_bytes": data + bss + int(stack.group(1)) + state,
         "mcu_stack_bytes_bound": int(stack.group(1)),
+        "mcu_table_bytes": int(tables.group(1)) + int(tables.group(2)) if tables else None,
         "mcu_image_flash_bytes": int(image.group(1)) + int(image.group(2)),
         "mcu_image_ram_bytes": int(image.group(2)) + int(image.group(3)),
         "mcu_note": "Cortex-M4F, -Os, float tables, double arithmetic; image includes newlib start-up",
