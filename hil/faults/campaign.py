@@ -39,7 +39,6 @@ import json
 import math
 import os
 import signal
-import socket
 import threading
 import time
 from dataclasses import asdict, dataclass, field
@@ -53,7 +52,7 @@ from dbc.codec import Codec, FrameError
 from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
 from hil import settings
-from hil.faults.injector import Fault, Gateway, frame_bits
+from hil.faults.injector import Fault, GatewayProcess, InjectionLog, big_receive_buffer, flood, frame_bits
 from hil.harness import HarnessError, MemoryRecorder, NodeProcess
 from hil.r13h import SwdProfile
 from plant.node import DEFAULT_PATH as PLANT_NODE_CONFIG
@@ -228,13 +227,6 @@ class CampaignResult:
 
 
 # -- the loop ------------------------------------------------------------------------------
-def _big_buffer(bus: can.BusABC) -> None:
-    """A 4 MB receive buffer for a recording socket (a flood must not overflow it)."""
-    sock = getattr(getattr(bus, "_multicast", None), "_socket", None)
-    if isinstance(sock, socket.socket):
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
-
-
 @dataclass
 class _Segment:
     """One bus segment as the campaign sees it: a recorder, a candump log and a sender."""
@@ -244,7 +236,7 @@ class _Segment:
 
     def open(self) -> None:
         self.rec_bus = open_bus(self.spec)
-        _big_buffer(self.rec_bus)
+        big_receive_buffer(self.rec_bus)
         self.memory = MemoryRecorder()
         self.logger = can.Logger(str(self.log_path))
         self.notifier = can.Notifier(self.rec_bus, [self.logger, self.memory], timeout=0.05)
@@ -300,9 +292,7 @@ class FaultLoop:
         self.ecu_side = _Segment(self.ecu_spec, self.work_dir / "ecu_side.log")
         self.plant_side.open()
         self.ecu_side.open()
-        self.gw_plant_bus, self.gw_ecu_bus = open_bus(self.plant_spec), open_bus(self.ecu_spec)
-        _big_buffer(self.gw_ecu_bus)
-        self.gateway = Gateway(self.gw_plant_bus, self.gw_ecu_bus, self.codec).start()
+        self.gateway = GatewayProcess(self.plant_spec, self.ecu_spec)
         self.tx_bus = open_bus(self.plant_spec)
         self.ecu, self.plant = self._start_ecu(), self._start_plant()
         self.ecu.wait("ready", 120.0)
@@ -317,8 +307,7 @@ class FaultLoop:
         self.gateway.stop()
         for seg in (self.plant_side, self.ecu_side):
             seg.close()
-        for bus in (self.gw_plant_bus, self.gw_ecu_bus, self.tx_bus):
-            bus.shutdown()
+        self.tx_bus.shutdown()
 
     def __enter__(self) -> FaultLoop:
         return self.start()
@@ -380,7 +369,7 @@ class FaultLoop:
             frames_e=frames_e,
             plant_report=plant_report,
             ecu_report=ecu_report,
-            gateway=self.gateway,
+            log=self.gateway.log,
             action=action,
             wall0=wall0,
             duration_s=duration_s,
@@ -409,8 +398,8 @@ class FaultLoop:
 
     def _drain(self, plant_report: dict | None, ecu_report: dict, timeout_s: float = 2.0):
         """Wait for the recorders to hold what the senders sent; then take both segments' frames."""
-        want_p = dict(self.gateway.log.forwarded_to_plant)
-        want_e = dict(self.gateway.log.forwarded_to_ecu)
+        log = self.gateway.log
+        want_p, want_e = dict(log.forwarded_to_plant), dict(log.forwarded_to_ecu)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             with self.plant_side.memory._lock, self.ecu_side.memory._lock:
@@ -439,13 +428,14 @@ class _Action(threading.Thread):
             return
         loop = self.loop
         if f.kind == "flood":  # the flood process starts now and waits for the onset itself
-            loop.gateway.flood(
+            sent = flood(
                 spec=loop.ecu_spec,
                 frame_id=FLOOD_ID,
                 rate_hz=flood_rate_hz(loop.codec, f.load),
                 start=self.t0 + f.start_s,
                 until=self.t0 + f.end_s,
             )
+            loop.gateway.book_flood(FLOOD_ID, sent)
             self.end_s = f.end_s
             return
         _sleep_until(self.t0 + f.start_s)
@@ -570,7 +560,7 @@ def evaluate(
     frames_e: list[can.Message],
     plant_report: dict | None,
     ecu_report: dict,
-    gateway: Gateway,
+    log: InjectionLog,
     action: _Action,
     wall0: float,
     duration_s: float,
@@ -581,7 +571,6 @@ def evaluate(
 ) -> CaseResult:
     """One case's figures from both recordings, the nodes' reports and the gateway's log."""
     sup, period = ecu_node.supervision, ecu_node.period_s
-    log = gateway.log
     ticks = _ecu_ticks(frames_e, codec, period, sup.p_max_bar)
     name = fault.name if fault else "none"
     reaction = fault.reaction if fault else "none"

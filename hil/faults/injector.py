@@ -25,6 +25,7 @@ from __future__ import annotations
 import heapq
 import multiprocessing
 import random
+import socket
 import threading
 import time
 from dataclasses import dataclass, field
@@ -328,29 +329,112 @@ class Gateway:
         return _copy(msg, data=bytes(data))
 
     # -- flood ----------------------------------------------------------------------------
-    def flood(self, *, spec: BusSpec, frame_id: int, rate_hz: float, start: float, until: float) -> int:
-        """Flood the ECU segment with ``rate_hz`` frames per second from ``start`` to ``until``
-        (monotonic clock, shared by every process on this host).
-
-        The sender is a process of its own, so the harness's recorders and this gateway
-        (threads under one interpreter lock) do not slow it down; it is started before
-        ``start`` and waits for it. Returns the frames it sent (also booked in the log).
-        """
-        ctx = multiprocessing.get_context("spawn")
-        result = ctx.Queue()
-        proc = ctx.Process(target=_flood, args=(spec, frame_id, rate_hz, start, until, result), daemon=True)
-        proc.start()
-        try:
-            sent = int(result.get(timeout=max(until - time.monotonic(), 0.0) + 30.0))
-        finally:
-            proc.join(timeout=5.0)
-            if proc.is_alive():
-                proc.kill()
+    def book_flood(self, frame_id: int, sent: int) -> None:
+        """Book the frames a flood process sent on the ECU segment (lost-frame accounting)."""
         with self._lock:
             self.log.flood_frames += sent
             _bump(self.log.forwarded_to_ecu, frame_id, sent)
             self.log.affected += sent
-        return sent
+
+
+class GatewayProcess:
+    """A :class:`Gateway` in a process of its own, commanded over a pipe.
+
+    In the harness's process the gateway shares one interpreter lock with the two
+    recorders (and their log writers); on its own it forwards with less delay and
+    jitter, which the realtime cases need. Same ``arm``/``log``/``book_flood``.
+    """
+
+    def __init__(self, plant_spec: BusSpec, ecu_spec: BusSpec, timeout_s: float = 60.0) -> None:
+        ctx = multiprocessing.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_serve, args=(plant_spec, ecu_spec, child), daemon=True)
+        self.proc.start()
+        if not self._conn.poll(timeout_s):
+            self.proc.kill()
+            raise RuntimeError(f"gateway process did not start within {timeout_s:.0f} s")
+        self._conn.recv()
+
+    def _call(self, *cmd: object) -> object:
+        self._conn.send(cmd)
+        if not self._conn.poll(30.0):
+            raise RuntimeError(f"gateway process did not answer {cmd[0]!r}")
+        return self._conn.recv()
+
+    def arm(self, fault: Fault | None) -> None:
+        self._call("arm", fault)
+
+    @property
+    def log(self) -> InjectionLog:
+        log = self._call("log")
+        assert isinstance(log, InjectionLog)
+        return log
+
+    def book_flood(self, frame_id: int, sent: int) -> None:
+        self._call("book_flood", frame_id, sent)
+
+    def stop(self) -> None:
+        if self.proc.is_alive():
+            try:
+                self._call("stop")
+            except (RuntimeError, OSError, EOFError):
+                pass
+            self.proc.join(timeout=5.0)
+            if self.proc.is_alive():
+                self.proc.kill()
+                self.proc.join()
+
+
+def _serve(plant_spec: BusSpec, ecu_spec: BusSpec, conn) -> None:
+    """The gateway process: open both segments, forward, answer commands until "stop"."""
+    plant_bus, ecu_bus = open_bus(plant_spec), open_bus(ecu_spec)
+    big_receive_buffer(ecu_bus)  # a flood arrives here too
+    gw = Gateway(plant_bus, ecu_bus).start()
+    conn.send("ready")
+    try:
+        while True:
+            cmd, *args = conn.recv()
+            if cmd == "arm":
+                gw.arm(args[0])
+                conn.send(None)
+            elif cmd == "log":
+                with gw._lock:
+                    conn.send(gw.log)
+            elif cmd == "book_flood":
+                gw.book_flood(*args)
+                conn.send(None)
+            else:
+                conn.send(None)
+                break
+    except EOFError:
+        pass
+    finally:
+        gw.stop()
+        plant_bus.shutdown()
+        ecu_bus.shutdown()
+
+
+def big_receive_buffer(bus: can.BusABC, size: int = 4 << 20) -> None:
+    """A larger receive buffer for a udp bus's socket (a flood must not overflow it)."""
+    sock = getattr(getattr(bus, "_multicast", None), "_socket", None)
+    if isinstance(sock, socket.socket):
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
+
+
+def flood(*, spec: BusSpec, frame_id: int, rate_hz: float, start: float, until: float) -> int:
+    """Flood a segment with ``rate_hz`` frames per second from ``start`` to ``until`` (monotonic
+    clock, shared by every process on this host) from a process of its own, started now and
+    waiting for ``start``; returns the frames it sent."""
+    ctx = multiprocessing.get_context("spawn")
+    result = ctx.Queue()
+    proc = ctx.Process(target=_flood, args=(spec, frame_id, rate_hz, start, until, result), daemon=True)
+    proc.start()
+    try:
+        return int(result.get(timeout=max(until - time.monotonic(), 0.0) + 30.0))
+    finally:
+        proc.join(timeout=5.0)
+        if proc.is_alive():
+            proc.kill()
 
 
 def _flood(spec: BusSpec, frame_id: int, rate_hz: float, start: float, until: float, result) -> None:
