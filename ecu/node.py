@@ -453,15 +453,17 @@ def _diag_int(diag: dict[str, float], key: str, default: int) -> int:
 
 
 def _sleep_until(due: float, stop: threading.Event) -> None:
-    """Sleep to an absolute monotonic time; the last 0.2 ms by spinning (sleep overshoots)."""
+    """Sleep to an absolute monotonic time; the last ``SPIN_S`` by spinning (a sleep overshoots by
+    up to ~1 ms on a loaded virtual machine, a spin of 0.8 ms every 20 ms costs 4 % of a core)."""
     while True:
         remaining = due - time.monotonic()
         if remaining <= 0.0 or stop.is_set():
             return
-        if remaining > 2e-3:
-            time.sleep(remaining - 1e-3)
-        elif remaining > 2e-4:
-            time.sleep(remaining - 2e-4)
+        if remaining > SPIN_S:
+            time.sleep(remaining - SPIN_S)
+
+
+SPIN_S = 8e-4
 
 
 TRACE_FIELDS = (

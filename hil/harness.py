@@ -49,6 +49,7 @@ from plant.params import DEFAULT_PATH as PLANT_CONFIG
 from plant.params import PlantParams
 
 MODES = ("lockstep", "realtime")
+REALTIME_PRIORITY = 10  # SCHED_FIFO priority of the nodes in realtime runs (low among real-time tasks)
 
 
 class HarnessError(LoopUnavailable):
@@ -189,6 +190,7 @@ class BusLoop:
         controller_config: Path | None = None,
         yaw_rate_bound_radps: float = math.nan,
         start_timeout_s: float = 120.0,
+        rt_priority: int | None = None,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"mode {mode!r}: expected one of {', '.join(MODES)}")
@@ -216,6 +218,10 @@ class BusLoop:
         self._paths = (plant_config, plant_node_config, ecu_config, controller_config)
         self.yaw_rate_bound_radps = yaw_rate_bound_radps
         self.start_timeout_s = start_timeout_s
+        # realtime runs schedule both nodes SCHED_FIFO (as a HIL bench would); lockstep needs no priority
+        self.rt_priority = (
+            (REALTIME_PRIORITY if mode == "realtime" else 0) if rt_priority is None else rt_priority
+        )
         self.codec = Codec()
         self.runs: list[BusRun] = []
         self.plant: NodeProcess | None = None
@@ -228,7 +234,15 @@ class BusLoop:
             return self
         self.work_dir.mkdir(parents=True, exist_ok=True)
         plant_config, plant_node_config, ecu_config, controller_config = self._paths
-        common = [*self.spec.cli_args(), "--mode", self.mode, "--control", "stdio"]
+        common = [
+            *self.spec.cli_args(),
+            "--mode",
+            self.mode,
+            "--control",
+            "stdio",
+            "--rt-priority",
+            str(self.rt_priority),
+        ]
         self.rec_bus = open_bus(self.spec)
         self.tx_bus = open_bus(self.spec)
         self.memory = MemoryRecorder()

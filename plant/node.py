@@ -331,14 +331,16 @@ def save_trace(rows: list, path: Path) -> None:
 
 
 def _sleep_until(due: float) -> None:
+    """Sleep to an absolute monotonic time, the last ``SPIN_S`` by spinning (sleep overshoots)."""
     while True:
         remaining = due - time.monotonic()
         if remaining <= 0.0:
             return
-        if remaining > 2e-3:
-            time.sleep(remaining - 1e-3)
-        elif remaining > 2e-4:
-            time.sleep(remaining - 2e-4)
+        if remaining > SPIN_S:
+            time.sleep(remaining - SPIN_S)
+
+
+SPIN_S = 8e-4  # before each 10 ms sensor slot: 8 % of a core in realtime runs
 
 
 def serve(node: PlantNode, mode: str, control: IO[str] = sys.stdin, out: IO[str] = sys.stdout) -> None:

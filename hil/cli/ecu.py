@@ -9,6 +9,7 @@ its report as JSON on exit.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -46,11 +47,40 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         default="none",
         help="stdio: runs commanded by the harness on stdin; none: one run until interrupted",
     )
+    add_rt_priority_option(p)
     p.set_defaults(func=run)
+
+
+def add_rt_priority_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run under SCHED_FIFO with priority N (1-99; 0 = normal scheduling, the default)",
+    )
+
+
+def apply_rt_priority(priority: int) -> None:
+    """Real-time scheduling for the node (before its threads start, so they inherit it).
+
+    A HIL node on a shared machine misses deadlines whenever the scheduler prefers
+    another process; SCHED_FIFO lets it run the moment it wakes. Not permitted -> a
+    warning on stderr and normal scheduling.
+    """
+    if priority == 0:
+        return
+    if not 1 <= priority <= 99:
+        raise UsageError(f"--rt-priority {priority}: must be in 1..99 (or 0 for normal scheduling)")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        print(f"warning: SCHED_FIFO {priority} not applied ({exc}); normal scheduling", file=sys.stderr)
 
 
 def run(args: argparse.Namespace) -> int:
     config = settings.load(NodeConfig, args.config)
+    apply_rt_priority(args.rt_priority)
     try:
         controller = controllers.make_controller(args.controller, config_path=args.controller_config)
     except controllers.ControllerUnavailable as exc:

@@ -18,6 +18,7 @@ import numpy as np
 from dbc.bus import KINDS, BusError, open_bus, resolve
 from hil import settings
 from hil.cli import UsageError
+from hil.cli.ecu import add_rt_priority_option, apply_rt_priority
 from plant.node import DEFAULT_PATH, PlantNode, PlantNodeConfig, serve
 from plant.params import DEFAULT_PATH as PLANT_PARAMS
 from plant.params import PlantParams
@@ -41,11 +42,13 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, default=5.0, metavar="S", help="standalone: run length")
     p.add_argument("--speed-kph", type=float, default=80.0, help="standalone: initial speed")
     p.add_argument("--swa-deg", type=float, default=0.0, help="standalone: constant steering-wheel angle")
+    add_rt_priority_option(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     node_config = settings.load(PlantNodeConfig, args.config)
+    apply_rt_priority(args.rt_priority)
     params = settings.load(PlantParams, args.plant_config)
     if not (math.isfinite(args.duration) and 0.0 < args.duration <= 3600.0):
         raise UsageError(f"--duration {args.duration}: must be in (0, 3600] s")
