@@ -2,8 +2,9 @@
 
 :class:`FaultLoop` runs the plant and the ECU as OS processes (the harness's
 :class:`hil.harness.NodeProcess`) on two bus segments joined by the
-:class:`hil.faults.injector.Gateway`, and records both segments with python-can
-writers (``plant_side.log``, ``ecu_side.log``, candump ``-L``). Each case is one
+:class:`hil.faults.injector.Gateway` (in a process of its own), and records both
+segments with python-can writers (``plant_side.log``, ``ecu_side.log``, candump
+``-L``). Each case is one
 run of a sine with dwell at 5A (faults are injected while the ESC brakes, in the
 dwell), in lockstep where only the sequence matters (deterministic) and in
 realtime where the wall clock does (delay, flood, kill -9).

@@ -4,7 +4,8 @@ The plant and the ECU run on two channels of the same transport (two udp groups,
 or two vcan interfaces); :class:`Gateway` forwards every frame from one segment
 to the other through python-can ``Notifier`` listeners, and while a
 :class:`Fault` is armed it alters the frames it forwards. Nothing is changed in
-either node: they see an ordinary bus.
+either node: they see an ordinary bus. :class:`GatewayProcess` runs it in a
+process of its own (the campaign's choice); :func:`flood` adds a babbling node.
 
 Time base. A fault is scheduled on the run's time axis (seconds since the run
 started), which the gateway reads from the frames themselves: frame ``j`` of a
