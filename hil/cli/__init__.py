@@ -23,6 +23,9 @@ SUBCOMMANDS = [
     "plant",
     "check",
     "faults",
+    "synth",
+    "law",
+    "validate",
 ]
 
 
