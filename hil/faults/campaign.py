@@ -54,7 +54,7 @@ from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
 from hil import settings
 from hil.faults.injector import Fault, GatewayProcess, InjectionLog, big_receive_buffer, flood, frame_bits
-from hil.harness import HarnessError, MemoryRecorder, NodeProcess
+from hil.harness import REALTIME_PRIORITY, HarnessError, MemoryRecorder, NodeProcess
 from hil.r13h import SwdProfile
 from plant.node import DEFAULT_PATH as PLANT_NODE_CONFIG
 from plant.node import PlantNodeConfig
@@ -262,12 +262,22 @@ class FaultLoop:
         self.codec = Codec()
         self.plant: NodeProcess | None = None
         self.ecu: NodeProcess | None = None
+        # realtime: the nodes and the gateway under SCHED_FIFO, as the harness runs its realtime nodes
+        self.rt_priority = REALTIME_PRIORITY if mode == R else 0
         self._restarts = 0
         self._runs = 0
 
     # -- processes ------------------------------------------------------------------------
     def _common(self, spec: BusSpec) -> list[str]:
-        return [*spec.cli_args(), "--mode", self.mode, "--control", "stdio"]
+        return [
+            *spec.cli_args(),
+            "--mode",
+            self.mode,
+            "--control",
+            "stdio",
+            "--rt-priority",
+            str(self.rt_priority),
+        ]
 
     def _start_ecu(self) -> NodeProcess:
         self._restarts += 1
@@ -293,7 +303,7 @@ class FaultLoop:
         self.ecu_side = _Segment(self.ecu_spec, self.work_dir / "ecu_side.log")
         self.plant_side.open()
         self.ecu_side.open()
-        self.gateway = GatewayProcess(self.plant_spec, self.ecu_spec)
+        self.gateway = GatewayProcess(self.plant_spec, self.ecu_spec, rt_priority=self.rt_priority)
         self.tx_bus = open_bus(self.plant_spec)
         self.ecu, self.plant = self._start_ecu(), self._start_plant()
         self.ecu.wait("ready", 120.0)

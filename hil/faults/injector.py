@@ -23,8 +23,10 @@ or a truncated frame is the fault itself.
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import multiprocessing
+import os
 import random
 import socket
 import threading
@@ -346,10 +348,13 @@ class GatewayProcess:
     jitter, which the realtime cases need. Same ``arm``/``log``/``book_flood``.
     """
 
-    def __init__(self, plant_spec: BusSpec, ecu_spec: BusSpec, timeout_s: float = 60.0) -> None:
+    def __init__(
+        self, plant_spec: BusSpec, ecu_spec: BusSpec, *, rt_priority: int = 0, timeout_s: float = 60.0
+    ) -> None:
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_serve, args=(plant_spec, ecu_spec, child), daemon=True)
+        args = (plant_spec, ecu_spec, rt_priority, child)
+        self.proc = ctx.Process(target=_serve, args=args, daemon=True)
         self.proc.start()
         if not self._conn.poll(timeout_s):
             self.proc.kill()
@@ -386,8 +391,15 @@ class GatewayProcess:
                 self.proc.join()
 
 
-def _serve(plant_spec: BusSpec, ecu_spec: BusSpec, conn) -> None:
-    """The gateway process: open both segments, forward, answer commands until "stop"."""
+def _serve(plant_spec: BusSpec, ecu_spec: BusSpec, rt_priority: int, conn) -> None:
+    """The gateway process: open both segments, forward, answer commands until "stop".
+
+    With ``rt_priority`` > 0 it runs under SCHED_FIFO (before its threads start, so they
+    inherit it), like the realtime nodes it sits between; not permitted -> normal scheduling.
+    """
+    if rt_priority > 0:
+        with contextlib.suppress(OSError, AttributeError):
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
     plant_bus, ecu_bus = open_bus(plant_spec), open_bus(ecu_spec)
     big_receive_buffer(ecu_bus)  # a flood arrives here too
     gw = Gateway(plant_bus, ecu_bus).start()
