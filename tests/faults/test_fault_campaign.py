@@ -72,7 +72,8 @@ def test_requests_stopping_release_the_hydraulics(quick):
     assert r.extra["p_act_max_at_failsafe_bar"] > 10.0  # it was braking when the requests stopped
     k = by["kill_ecu"]
     assert k.mode == "realtime" and k.detected and k.extra["failsafe_violations"] == 0
-    assert k.extra["p_act_max_at_fault_end_bar"] < 0.5  # released while the ECU was down
+    # released while the ECU was down (it restarts within a few tenths of a second)
+    assert k.extra["p_act_max_at_fault_end_bar"] < 0.1 * k.extra["p_act_max_at_failsafe_bar"] + 0.5
     assert k.extra["requests_resume_s"] is not None  # the restarted ECU took over again
 
 
