@@ -4,10 +4,11 @@
 :class:`hil.harness.NodeProcess`) on two bus segments joined by the
 :class:`hil.faults.injector.Gateway` (in a process of its own), and records both
 segments with python-can writers (``plant_side.log``, ``ecu_side.log``, candump
-``-L``). Each case is one
-run of a sine with dwell at 5A (faults are injected while the ESC brakes, in the
-dwell), in lockstep where only the sequence matters (deterministic) and in
-realtime where the wall clock does (delay, flood, kill -9).
+``-L``). Each case is one run of a sine with dwell at 5A (faults are injected while
+the ESC brakes, in the dwell), in lockstep where only the sequence matters
+(deterministic) and in realtime where the wall clock does (delay, flood, kill -9;
+nodes and gateway under SCHED_FIFO like the harness's realtime nodes). A
+fault-free baseline run per mode comes first.
 
 Per case (:class:`CaseResult`), all from the recordings and the nodes' reports:
 
@@ -19,18 +20,22 @@ Per case (:class:`CaseResult`), all from the recordings and the nodes' reports:
   Times are on the run's axis (tick ``k`` at ``k * 20 ms``), onset = the first
   affected frame.
 - ``safe_state_ms``: degraded mode -> the first request frame with all four
-  pressures 0; fail-safe -> the first actual-pressure frame with every caliper
-  below 0.5 bar; a discarded frame -> the detection itself (control continues
-  on valid data).
-- ``recovered``: the ECU healthy again after the fault (no fault bit, not
-  degraded, to the end of the run); fail-safe ended; after kill -9 of the plant a
-  fresh plant and a clean run.
+  pressures 0 (None when the fault clears before the ramp ends:
+  ``release_interrupted``); fail-safe -> the request timeout, from which the
+  hydraulic unit's command is 0 (the trace shows no request applied after it, and
+  the actual pressure at that instant and when the requests resume); a discarded
+  frame -> the detection itself (control continues on valid data).
+- ``recovered``: a healthy ECU tick after the fault (no fault bit, not degraded;
+  later alarms are counted in ``alarms_after_recovery``); for fail-safe also the
+  unit applying requests again; after kill -9 of the plant a fresh plant and a
+  clean run.
 - ``unsafe_requests``: request frames sent by the ECU with a pressure above
   p_max, below 0 or not decodable, plus plant input steps with such a request
-  applied (NaN included); ``ramp_violations``: degraded ticks whose request fell
-  faster than the configured ramp.
+  applied (NaN included); ``ramp_violations``: degraded ticks whose request rose
+  or fell faster than the configured ramp.
 - ``lost_frames``: per segment, what each sender says it sent (plant, ECU,
-  gateway) minus what the recording holds.
+  gateway, flood, the run markers) minus what the recording holds
+  (``unaccounted_frames``: recorded but sent by nobody).
 """
 
 from __future__ import annotations
@@ -63,7 +68,6 @@ from plant.params import DEFAULT_PATH as PLANT_CONFIG
 BITRATE_BPS = 500_000  # nominal bitrate of the brakehil bus (a chassis CAN at 500 kbit/s)
 A_DEG = 24.5  # steering amplitude A of the plant's SUV (slowly increasing steer, plant/vehicle.yaml)
 V0_MPS = 80.0 / 3.6
-RELEASED_BAR = 0.5
 FLOOD_ID = 0x001  # an identifier the DBC does not know, with the highest priority: a babbling node
 MODE_STANDBY, MODE_ACTIVE, MODE_DEGRADED = 1, 2, 3
 WHEELS = ("FL", "FR", "RL", "RR")
@@ -431,7 +435,6 @@ class _Action(threading.Thread):
         self.loop, self.fault, self.t0, self.run_cmd, self.duration_s = loop, fault, t0, run_cmd, duration_s
         self.onset_s: float | None = None
         self.end_s: float | None = None
-        self.killed_pid: int | None = None
 
     def run(self) -> None:
         f = self.fault
@@ -453,7 +456,6 @@ class _Action(threading.Thread):
         self.onset_s = time.monotonic() - self.t0
         if f.kind == "kill_ecu":
             assert loop.ecu is not None
-            self.killed_pid = loop.ecu.proc.pid
             os.kill(loop.ecu.proc.pid, signal.SIGKILL)
             loop.ecu.proc.wait()
             loop.ecu.close()
@@ -463,7 +465,6 @@ class _Action(threading.Thread):
             loop.ecu.wait("started", 30.0)
         else:
             assert loop.plant is not None
-            self.killed_pid = loop.plant.proc.pid
             os.kill(loop.plant.proc.pid, signal.SIGKILL)
             loop.plant.proc.wait()
         self.end_s = time.monotonic() - self.t0
@@ -767,13 +768,6 @@ def _ramp_violations(ticks: list[_Tick], step_bar: float) -> int:
     return bad
 
 
-def _run_time(frames: list[can.Message], codec: Codec, name: str) -> list[tuple[float, can.Message]]:
-    """Frames of one message with their run time (index * cycle time)."""
-    m = codec.message(name)
-    sel = [f for f in frames if f.arbitration_id == m.frame_id]
-    return [(j * (m.cycle_time or 0) * 1e-3, f) for j, f in enumerate(sel)]
-
-
 def _last_request_before(frames_p, codec: Codec, wall0: float, onset: float, log) -> float | None:
     """Run time of the last valid request that reached the plant before the onset."""
     if log.last_valid_request_s is not None and log.onset_s is not None:
@@ -836,20 +830,6 @@ def _first_valid_request_after(frames_p, codec: Codec, t_from: float, period_s: 
     return None
 
 
-def _released_after(frames_p, codec: Codec, t_from: float, onset: float) -> float | None:
-    """ms from the onset to the first actual-pressure frame after ``t_from`` with every caliper released."""
-    for t, f in _run_time(frames_p, codec, "VEH_BrakePressure"):
-        if t < t_from - 1e-9:
-            continue
-        try:
-            s = codec.decode(f).signals
-        except FrameError:
-            continue
-        if max(s[f"VEH_P_{w}"] for w in WHEELS) <= RELEASED_BAR:
-            return (t - onset) * 1e3
-    return None
-
-
 def _load(frames: list[can.Message], wall0: float, t_a: float, t_b: float) -> float:
     bits = sum(
         frame_bits(f.arbitration_id, bytes(f.data), extended=f.is_extended_id)
@@ -878,7 +858,7 @@ def _lost_frames(
     for fid, n in ecu_ids.items():
         sent = ecu_report["sent"][n]
         if kill == "kill_ecu" and action.onset_s is not None:
-            cut = wall0 + action.onset_s
+            cut = wall0 + action.onset_s + 0.05  # in flight at the kill; the restart takes far longer
             sent += sum(1 for f in frames_e if f.arbitration_id == fid and f.timestamp < cut)
         exp_e[fid] = exp_e.get(fid, 0) + sent
     if plant_report is not None:
