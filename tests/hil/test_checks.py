@@ -252,3 +252,13 @@ def test_a_frame_missing_from_the_log_does_not_shift_the_pressure_time_axis():
     assert r.timing.counter_breaks["VEH_BrakePressure"] == 1
     assert r.pressure.checks["delay_and_lag"]["pass"] is True
     assert r.pressure.checks["build_rate"]["pass"] is True
+
+
+@pytest.mark.parametrize("suffix", [".asc", ".blf"])
+def test_asc_and_blf_recordings_are_checked_too(tmp_path, suffix):
+    path = tmp_path / f"bus{suffix}"
+    with can.Logger(str(path)) as log:
+        for f in synth():
+            log(f)
+    (r,) = check_log(path, LIMITS)
+    assert r.passed and r.timing.ticks == 100 and r.pressure.delay_ms == pytest.approx(10.0, abs=1.0)
