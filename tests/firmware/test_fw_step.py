@@ -179,3 +179,23 @@ def test_firmware_controller_refuses_another_law(rand_law, gap_law, rand_law_lib
 def test_points_helper_covers_the_box(rand_law):
     x = random_points(rand_law, 1000, seed=0, widen=0.0)
     assert np.all(x >= np.array(rand_law.box_lo)) and np.all(x <= np.array(rand_law.box_hi))
+
+
+@pytest.mark.timing
+def test_controller_step_fits_the_tick_budget(rand_law, rand_law_lib, tmp_path):
+    """Generous: the whole explicit block through ctypes stays far below the 20 ms tick (p99 < 1 ms)."""
+    import time
+
+    law_path = tmp_path / "law.json"
+    rand_law.save(law_path)
+    ctl = FirmwareController(law_path=law_path, lib_path=rand_law_lib)
+    rows = _inputs(2000, seed=9)
+    times = []
+    for k, (yaw, beta, v, swa) in enumerate(rows):
+        s = SensorData(
+            t_s=0.02 * k, swa_rad=swa, yaw_rate_radps=yaw, ay_mps2=0.0, ax_mps2=0.0, v_mps=v, beta_rad=beta
+        )
+        t0 = time.perf_counter()
+        ctl.step(s)
+        times.append(time.perf_counter() - t0)
+    assert np.percentile(times, 99) < 1e-3
