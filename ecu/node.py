@@ -265,6 +265,7 @@ class EcuNode:
         if sensors is not None and not self.degraded:
             request = self.controller.step(sensors)
         p, clamp, fallback = self._safe_requests(request)
+        clamp = clamp or bool(request.diag.get("clamped", 0.0))  # the law's own output clamp (C firmware)
         faults["ESC_Fault_Law"] = fallback
         compute_ms = (time.perf_counter() - t_start) * 1e3
         overrun = lateness_s * 1e3 + compute_ms > cfg.period_s * 1e3
