@@ -306,7 +306,7 @@ class BusLoop:
         n_ticks = math.ceil(n_steps * dt / self.ecu_node.period_s - 1e-9)
         self.memory.take()  # frames between runs are in bus.log but belong to no run
         self._marker(index, start=True)
-        t0 = time.monotonic() + 0.2
+        t0 = time.monotonic() + 0.5  # realtime: both nodes armed well before the first slot
         self.ecu.send({"cmd": "run", "run": index, "t0": t0, "ticks": n_ticks, "trace": str(ecu_trace)})
         self.ecu.wait("started", 30.0)
         self.plant.send(
