@@ -270,6 +270,7 @@ class FaultLoop:
         self.rt_priority = REALTIME_PRIORITY if mode == R else 0
         self._restarts = 0
         self._runs = 0
+        self.last_requests: dict[int, tuple[float, ...]] = {}
 
     # -- processes ------------------------------------------------------------------------
     def _common(self, spec: BusSpec) -> list[str]:
@@ -377,6 +378,10 @@ class FaultLoop:
         ecu_report = self.ecu.wait("done", 30.0)["report"]
         self._marker(index, start=False)
         frames_p, frames_e = self._drain(plant_report, ecu_report)
+        # the requests per tick, to compare a lockstep case with the fault-free run
+        self.last_requests = {
+            t.tick: t.p for t in _ecu_ticks(frames_e, self.codec, self.ecu_node.period_s, math.inf)
+        }
         result = evaluate(
             fault,
             mode=self.mode,
@@ -880,6 +885,14 @@ def _lost_frames(
     return lost, extra
 
 
+def _deviation(reference: dict[int, tuple[float, ...]], run: dict[int, tuple[float, ...]]) -> float:
+    """Largest difference of any caliper request from the fault-free run, tick by tick (bar)."""
+    common = reference.keys() & run.keys()
+    return max(
+        (max(abs(a - b) for a, b in zip(reference[k], run[k], strict=True)) for k in common), default=0.0
+    )
+
+
 # -- the campaign --------------------------------------------------------------------------
 def run_campaign(
     *,
@@ -890,7 +903,13 @@ def run_campaign(
     a_deg: float = A_DEG,
     progress=None,
 ) -> CampaignResult:
-    """Every case (``quick``: :data:`QUICK`), lockstep cases on one process pair, realtime on another."""
+    """Every case (``quick``: :data:`QUICK`), lockstep cases on one process pair, realtime on another.
+
+    Each lockstep case also gets ``max_request_deviation_bar``: how far its requests differ
+    from the fault-free run's, tick by tick (0 when the fault was fully absorbed). The
+    gateway and the flood are spawned processes: call this from a script under
+    ``if __name__ == "__main__":`` (as for any ``multiprocessing`` spawn).
+    """
     names = only if only is not None else (QUICK if quick else tuple(c.name for c in CASES))
     cases = [c for c in CASES if c.name in names]
     t_start = time.monotonic()
@@ -905,11 +924,14 @@ def run_campaign(
             if progress is not None:
                 progress(f"baseline ({mode})")
             baselines.append(loop.run(None, RUN_S[mode]))  # no fault: no alarm, nothing unsafe or lost
+            reference = loop.last_requests
             for case in todo:
                 if progress is not None:
                     progress(case.name)
                 duration = RUN_S.get(case.kind, RUN_S[mode])
                 results.append(loop.run(case, duration))
+                if mode == L:  # deterministic: any difference from the fault-free run is the fault's
+                    results[-1].extra["max_request_deviation_bar"] = _deviation(reference, loop.last_requests)
     order = {c.name: i for i, c in enumerate(CASES)}
     results.sort(key=lambda r: order[r.fault])
     return CampaignResult(
