@@ -40,8 +40,10 @@ test-slow: setup
 	$(PY) -m pytest -q -m slow
 
 # The vcan suite on a real vcan0: natively where the kernel has vcan, else in a QEMU guest (tools/vcan-vm).
-# --confcutdir keeps the suite's start-up light (the emulated CPU imports slowly).
+# The guest's emulated CPU is slow: the plant's numba code is compiled here first (generic x86-64, which
+# the guest loads), and --confcutdir keeps the suite's start-up light.
 test-vcan: setup
+	NUMBA_CPU_NAME=generic $(PY) tools/vcan/warm_numba.py
 	tools/vcan-vm -- $(PY) -m pytest -q -p no:hypothesispytest --confcutdir=tests/vcan -m vcan tests/vcan
 
 hil: setup

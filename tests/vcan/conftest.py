@@ -102,6 +102,12 @@ class Candump:
         return list(can.LogReader(str(self.path)))
 
 
+@pytest.fixture(scope="session")
+def candump_type() -> type[Candump]:
+    """The :class:`Candump` class, for fixtures of a wider scope than ``candump``."""
+    return Candump
+
+
 @pytest.fixture()
 def candump(vcan0: str, tmp_path: Path) -> Iterator[Callable[[], Candump]]:
     started: list[Candump] = []

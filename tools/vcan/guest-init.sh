@@ -35,7 +35,7 @@ mount -t 9p -o "$P9,cache=none" ctl /ctl || fail "mount 9p share ctl (the contro
 . /ctl/params.sh
 
 mount -t 9p -o "$P9,ro,cache=loose" hostroot /mnt/host || fail "mount 9p share hostroot (/ read-only)"
-mount -t 9p -o "$P9,cache=mmap" share "/mnt/host$SHARE_DIR" \
+mount -t 9p -o "$P9,cache=loose" share "/mnt/host$SHARE_DIR" \
     || fail "mount 9p share for $SHARE_DIR (writable)"
 
 R=/mnt/host
@@ -49,6 +49,8 @@ mount -t tmpfs -o mode=1777 tmpfs "$R/tmp" || fail "mount tmpfs on /tmp"
 mount -t tmpfs -o mode=755 tmpfs "$R/run" || fail "mount tmpfs on /run"
 mkdir -p "$R/run/vcan-vm"
 mount -o bind /ctl "$R/run/vcan-vm" || fail "bind the control share into the chroot"
+mkdir -p "$R/run/vcan-vm-state"
+mount -t 9p -o "$P9,cache=none" state "$R/run/vcan-vm-state" || fail "mount 9p share state (guest caches)"
 
 chroot "$R" /bin/sh /run/vcan-vm/setup.sh > /ctl/setup.log 2>&1 \
     || fail "setting up vcan0 inside the chroot: $(tail -n 3 /ctl/setup.log | tr '\n' ' ')"
