@@ -349,7 +349,7 @@ class FaultLoop:
         self.ecu_side.memory.take()
         self._marker(index, start=True)
         time.sleep(0.02)
-        t0 = time.monotonic() + 0.3
+        t0 = time.monotonic() + 0.5  # both nodes armed before the epoch, even on a loaded host
         wall0 = time.time() - time.monotonic() + t0  # t0 on the recording's (wall) clock
         run_cmd = {"cmd": "run", "run": index, "t0": t0, "ticks": n_ticks, "trace": None}
         self.ecu.send(run_cmd)
