@@ -62,6 +62,9 @@ def test_lockstep_detection_within_n_cycles_and_degraded_ramp_reaches_zero(quick
     assert by["stale"].detection_ms == pytest.approx(N_MS)
     assert by["unknown_id"].extra["ecu_rejected"]["unknown_id"] == by["unknown_id"].frames_affected
     assert by["unknown_id"].extra["degraded_ticks"] == 0  # discarded and counted, control continues
+    # fully absorbed: the requests equal the fault-free run's, tick by tick (lockstep is deterministic)
+    assert by["unknown_id"].extra["max_request_deviation_bar"] == 0.0
+    assert by["crc"].extra["max_request_deviation_bar"] > 0.0  # degraded mode did change them
 
 
 def test_requests_stopping_release_the_hydraulics(quick):
