@@ -453,6 +453,7 @@ class _Action(threading.Thread):
                 rate_hz=flood_rate_hz(loop.codec, f.load),
                 start=self.t0 + f.start_s,
                 until=self.t0 + f.end_s,
+                rt_priority=loop.rt_priority,
             )
             loop.gateway.book_flood(FLOOD_ID, sent)
             self.end_s = f.end_s

@@ -434,13 +434,16 @@ def big_receive_buffer(bus: can.BusABC, size: int = 4 << 20) -> None:
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
 
 
-def flood(*, spec: BusSpec, frame_id: int, rate_hz: float, start: float, until: float) -> int:
+def flood(
+    *, spec: BusSpec, frame_id: int, rate_hz: float, start: float, until: float, rt_priority: int = 0
+) -> int:
     """Flood a segment with ``rate_hz`` frames per second from ``start`` to ``until`` (monotonic
-    clock, shared by every process on this host) from a process of its own, started now and
-    waiting for ``start``; returns the frames it sent."""
+    clock, shared by every process on this host) from a process of its own (SCHED_FIFO with
+    ``rt_priority`` > 0), started now and waiting for ``start``; returns the frames it sent."""
     ctx = multiprocessing.get_context("spawn")
     result = ctx.Queue()
-    proc = ctx.Process(target=_flood, args=(spec, frame_id, rate_hz, start, until, result), daemon=True)
+    args = (spec, frame_id, rate_hz, start, until, rt_priority, result)
+    proc = ctx.Process(target=_flood, args=args, daemon=True)
     proc.start()
     try:
         return int(result.get(timeout=max(until - time.monotonic(), 0.0) + 30.0))
@@ -450,8 +453,13 @@ def flood(*, spec: BusSpec, frame_id: int, rate_hz: float, start: float, until: 
             proc.kill()
 
 
-def _flood(spec: BusSpec, frame_id: int, rate_hz: float, start: float, until: float, result) -> None:
+def _flood(
+    spec: BusSpec, frame_id: int, rate_hz: float, start: float, until: float, rt_priority: int, result
+) -> None:
     """The flood process: an absolute schedule in 1 ms batches (the rate holds however it is woken)."""
+    if rt_priority > 0:
+        with contextlib.suppress(OSError, AttributeError):
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
     bus = open_bus(spec)
     sent = 0
     payload = bytes(8)  # all-zero data: the longest stuffed frame, the heaviest load
