@@ -23,6 +23,7 @@ valid HIL_Clock frame. The harness drives runs through JSON lines on stdin
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import queue
@@ -417,6 +418,16 @@ class EcuNode:
         missed by the harness: no request for it), so the schedule never drifts.
         """
         period, phase = self.config.period_s, self.config.realtime_phase_s
+        gc.disable()  # no collector pause inside a tick; collected once the run is over
+        try:
+            self._realtime_ticks(stop, t0_monotonic, n_ticks, period, phase)
+        finally:
+            gc.enable()
+            gc.collect()
+
+    def _realtime_ticks(
+        self, stop: threading.Event, t0_monotonic: float, n_ticks: int | None, period: float, phase: float
+    ) -> None:
         k = 0
         while not stop.is_set() and (n_ticks is None or k < n_ticks):
             due = t0_monotonic + k * period + phase

@@ -23,6 +23,7 @@ never imports ``ecu``.
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import sys
@@ -132,8 +133,22 @@ class RequestListener(can.Listener):
             return self.requests[-1] if self.requests else None
 
 
-TRACE_SCALARS = ("t_s", "x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "yaw_rate_radps", "ax_mps2", "ay_mps2",
-                 "beta_rad", "swa_rad", "swa_rate_radps", "delta_rad", "alpha_r_rad")
+TRACE_SCALARS = (
+    "t_s",
+    "x_m",
+    "y_m",
+    "psi_rad",
+    "vx_mps",
+    "vy_mps",
+    "yaw_rate_radps",
+    "ax_mps2",
+    "ay_mps2",
+    "beta_rad",
+    "swa_rad",
+    "swa_rate_radps",
+    "delta_rad",
+    "alpha_r_rad",
+)
 # p_req_bar: the requests as applied at the plant input
 TRACE_QUADS = ("wheel_speed_radps", "p_act_bar", "alpha_rad", "kappa", "fz_n", "p_req_bar")
 
@@ -366,7 +381,14 @@ def serve(node: PlantNode, mode: str, control: IO[str] = sys.stdin, out: IO[str]
             if mode == "lockstep":
                 report, rows = node.run_lockstep(int(cmd["run"]), swa, float(cmd["v0_mps"]))
             else:
-                report, rows = node.run_realtime(int(cmd["run"]), swa, float(cmd["v0_mps"]), float(cmd["t0"]))
+                gc.disable()  # no collector pause inside a sensor period; collected after the run
+                try:
+                    report, rows = node.run_realtime(
+                        int(cmd["run"]), swa, float(cmd["v0_mps"]), float(cmd["t0"])
+                    )
+                finally:
+                    gc.enable()
+                    gc.collect()
             if cmd.get("trace"):
                 save_trace(rows, Path(cmd["trace"]))
                 report.trace = cmd["trace"]
