@@ -15,6 +15,11 @@ the series, the R13-H evaluation, the summary and the report are shared:
    and the ECU's traces become the run's :class:`Timeseries`.
 3. ``finish``: stops the processes and returns the series' ``timing``,
    ``pressure_checks``, lost-frame and estimator figures for ``summary.json``.
+
+Control (start a run, its report) goes over the nodes' stdin/stdout as JSON
+lines; the data only over the bus. In realtime mode both nodes run under
+SCHED_FIFO (``rt_priority``) on a shared monotonic epoch: the plant's sensor
+slots at ``t0 + j * 10 ms``, the ECU's ticks 0.5 ms after every second one.
 """
 
 from __future__ import annotations
