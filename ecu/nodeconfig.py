@@ -1,4 +1,4 @@
-"""Settings of the ECU process (timing, frame supervision, degraded mode, estimator).
+"""Settings of the ECU process (timing, frame supervision, degraded mode, estimator, plausibility).
 
 Plain frozen dataclasses (``ecu`` never imports ``hil``); the harness loads
 :data:`DEFAULT_PATH` with ``hil.settings.load(NodeConfig, path)``.
@@ -47,6 +47,27 @@ class EstimatorConfig:
 
 
 @dataclass(frozen=True)
+class PlausibilityConfig:
+    """Sensor plausibility monitors (ecu/plausibility.py): values that E2E cannot vouch for.
+
+    Frozen value: a signal whose decoded value stays identical, bit for bit, for K fresh
+    frames while the car is moving and an independent signal shows dynamics. Model: the
+    yaw rate against the rear wheel-speed difference and against ay / v.
+    """
+
+    min_speed_mps: float = field(metadata=_m("m/s", gt=0.0, le=30.0))  # below: no check (references weak)
+    frozen_yaw_rate_frames: int = field(metadata=_m("ECU cycles", ge=2, le=500))  # K for the yaw rate
+    frozen_ay_frames: int = field(metadata=_m("ECU cycles", ge=2, le=500))  # K for ay
+    frozen_swa_frames: int = field(metadata=_m("ECU cycles", ge=2, le=5000))  # K for the steering angle
+    activity_ay_mps2: float = field(metadata=_m("m/s^2", gt=0.0, le=20.0))  # ay span that counts as dynamics
+    activity_yaw_rate_radps: float = field(metadata=_m("rad/s", gt=0.0, le=2.0))  # yaw-rate span, ditto
+    activity_swa_rad: float = field(metadata=_m("rad", gt=0.0, le=10.0))  # steering span, ditto
+    yaw_tolerance_radps: float = field(metadata=_m("rad/s", gt=0.0, le=2.0))  # band around each reference
+    yaw_tolerance_rel: float = field(metadata=_m("-", ge=0.0, le=2.0))  # ... plus this share of |r|
+    debounce_cycles: int = field(metadata=_m("ECU cycles", ge=1, le=100))  # N: disagreeing cycles -> fault
+
+
+@dataclass(frozen=True)
 class NodeConfig:
     """The ECU process."""
 
@@ -55,6 +76,7 @@ class NodeConfig:
     sideslip_source: str  # "sensor" (VEH_Sideslip) or "estimator"
     supervision: SupervisionConfig
     estimator: EstimatorConfig
+    plausibility: PlausibilityConfig
 
     def __post_init__(self) -> None:
         if self.sideslip_source not in SIDESLIP_SOURCES:
