@@ -99,6 +99,7 @@ class CriticalRegion:
     volume: float
     center: np.ndarray
     radius: float
+    vertices: np.ndarray  # (k, p)
 
     def contains(self, x: np.ndarray, tol: float = pt.FEAS_TOL) -> bool:
         return bool(np.all(self.A @ x <= self.b + tol))
@@ -281,6 +282,7 @@ def solve(
                     volume=poly.volume(),
                     center=poly.center,
                     radius=poly.radius,
+                    vertices=poly.vertices,
                 )
             )
             queue.extend(_facet_points(poly, step))
@@ -376,6 +378,7 @@ def _unscale(r: CriticalRegion, c: np.ndarray, d: np.ndarray) -> CriticalRegion:
         volume=r.volume * float(np.prod(d)),
         center=c + d * r.center,
         radius=r.radius,
+        vertices=c + d * r.vertices,
     )
 
 

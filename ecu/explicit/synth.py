@@ -15,13 +15,17 @@ work units, evaluated by :func:`evaluate_box` in any order and on any worker):
    that point, so the errors are estimated with point QP solves before the explicit solution
    is computed.
 3. Accept when every estimate is within its tolerance, every NLP succeeded and the explicit
-   solution (:func:`ecu.explicit.mpqp.solve`) tiles the box (volume coverage within 1e-6);
-   the errors are then recomputed from the stored affine laws. Otherwise split.
+   solution (:func:`ecu.explicit.mpqp.solve`) tiles the box (volume coverage within 1e-6) with
+   at most ``max_box_regions`` regions (a local QP over a large box can have hundreds of
+   sliver regions, which its halves mostly do not); adjacent regions are then merged where
+   one law reproduces the other (:mod:`ecu.explicit.merge`) and the errors are recomputed from
+   the stored affine laws. Otherwise split.
 4. Splitting rule: for each axis wider than ``min_width`` (after halving), bisect the box
    there, linearise each half about its own centre (one more NLP per half) and estimate the
-   errors of both halves at the parent's test points that lie in them; split the axis whose
-   halves give the smallest worst error (relative to the tolerances); ties go to the axis
-   that is widest relative to the full box. A box that can no longer be split is accepted as
+   worst error (relative to the tolerances) of each half at the parent's test points that lie
+   in it; split the axis whose two halves give the smallest sum of worst errors (each child is
+   evaluated on its own, so both count); ties go to the axis that is widest relative to the
+   full box. A box that can no longer be split is accepted as
    it is and counted as ``unresolved`` in the stats.
 
 The partition is rebuilt from the box identifiers (path from the root, ``"L"``/``"R"``), so the
@@ -44,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from ecu.config import ControllerConfig
-from ecu.explicit import artifact, local, mpqp
+from ecu.explicit import artifact, local, merge, mpqp
 
 DEFAULT_PATH = Path(__file__).with_name("synth.yaml")
 LAW_PATH = Path(__file__).with_name("law.json")
@@ -103,6 +107,8 @@ class SynthConfig:
     min_width: tuple[float, float, float, float]  # smallest box width per parameter (SI)
     max_depth: int = field(metadata=_m("-", ge=1, le=64))
     random_points: int = field(metadata=_m("-", ge=0, le=256))
+    merge_tol: float = field(metadata=_m("fraction of full braking force", ge=0.0, lt=1.0))
+    max_box_regions: int = field(metadata=_m("-", ge=1))
     hessian: str  # "lagrangian" or "cost"
     mpqp: MpQpConfig
 
@@ -208,7 +214,7 @@ def evaluate_box(
     nlp = len(pts)
     if not sols[0].success:
         res = _split(
-            box, scfg, ocp, lm, pts, sols, full_lo, full_hi, nlp, failures, math.inf, "centre NLP failed"
+            box, scfg, ocp, lm, pts, sols, full_lo, full_hi, nlp, failures, math.inf, [], "centre NLP failed"
         )
         if res is not None:
             return res
@@ -223,35 +229,41 @@ def evaluate_box(
             reason = "local QP infeasible at a test point"
         else:
             reason = "tolerance"
-        res = _split(box, scfg, ocp, lm, pts, sols, full_lo, full_hi, nlp, failures, worst, reason)
+        res = _split(box, scfg, ocp, lm, pts, sols, full_lo, full_hi, nlp, failures, worst, errs, reason)
         if res is not None:
             return res
-    sol = mpqp.solve(
-        lq.reduced.qp,
-        np.array(box.lo),
-        np.array(box.hi),
-        r_min=scfg.mpqp.r_min,
-        step=scfg.mpqp.step,
-        max_regions=scfg.mpqp.max_regions,
-    )
+    cap = scfg.max_box_regions + 1 if _splittable(box, scfg) else scfg.mpqp.max_regions
+    sol = _explicit(lq, box, scfg, cap)
+    if len(sol.regions) > scfg.max_box_regions:
+        res = _split(
+            box, scfg, ocp, lm, pts, sols, full_lo, full_hi, nlp, failures, worst, errs, "complexity"
+        )
+        if res is not None:
+            return res
+        if cap < scfg.mpqp.max_regions:
+            sol = _explicit(lq, box, scfg, scfg.mpqp.max_regions)
     laws = [lq.law(r) for r in sol.regions]
+    pieces = [(r.A, r.b, F, g) for r, (F, g) in zip(sol.regions, laws, strict=True)]
+    if scfg.merge_tol > 0.0 and abs(sol.coverage - 1.0) < 1e-6:
+        full = [(r.A, r.b, r.vertices, F, g) for r, (F, g) in zip(sol.regions, laws, strict=True)]
+        pieces = merge.merge(full, np.array(box.lo), np.array(box.hi), np.abs(lm.f_min), scfg.merge_tol)
     errs2 = []
     for x, s in zip(pts, sols, strict=True):
-        k = sol.locate(x, tol=1e-7)
+        k = _locate(pieces, x)
         if k < 0 or not s.success:
             errs2.append(None)
             continue
-        F, g = laws[k]
+        _, _, F, g = pieces[k]
         errs2.append(lm.errors(F @ x + g, s, scfg.cost_floor))
     good = [e for e in errs2 if e is not None]
     worst2 = max((e.worst(tol.eps, tol.rho, tol.gamma) for e in good), default=math.inf)
     complete = abs(sol.coverage - 1.0) < 1e-6 and len(good) == len(errs2)
     if not complete or worst2 > 1.0:
         why = "explicit solution incomplete" if not complete else "tolerance"
-        res = _split(box, scfg, ocp, lm, pts, sols, full_lo, full_hi, nlp, failures, worst2, why)
+        res = _split(box, scfg, ocp, lm, pts, sols, full_lo, full_hi, nlp, failures, worst2, errs2, why)
         if res is not None:
             return res
-    regions = [_stored_region(r, F, g, box) for r, (F, g) in zip(sol.regions, laws, strict=True)]
+    regions = [_stored_region(A, b, F, g, box) for A, b, F, g in pieces]
     return BoxResult(
         path=box.path,
         accepted=True,
@@ -298,7 +310,7 @@ def _errors_qp(
 
 
 def _split(
-    box, scfg, ocp, lm, pts, sols, full_lo, full_hi, nlp, failures, worst_now, reason
+    box, scfg, ocp, lm, pts, sols, full_lo, full_hi, nlp, failures, worst_now, errs_now, reason
 ) -> BoxResult | None:
     """Choose the split axis (module docstring, step 4); None when no axis can be split."""
     tol = scfg.tolerances
@@ -310,25 +322,25 @@ def _split(
         return None
     scores = []
     for a in axes:
-        worst = 0.0
+        halves = []
         for half in box.halves(a)[:2]:
             inside = np.all((pts >= np.array(half.lo) - 1e-12) & (pts <= np.array(half.hi) + 1e-12), axis=1)
             s0 = _solve_near(ocp, half.center, sols[0])
             nlp += 1
             if not s0.success:
-                worst = math.inf
-                break
+                halves.append(math.inf)
+                continue
             lq = lm.expand(s0, hessian=scfg.hessian)
             sub = [s for s, k in zip(sols, inside, strict=True) if k]
             errs = _errors_qp(lq, lm, pts[inside], sub, scfg.cost_floor)
-            worst = max(
-                worst,
+            halves.append(
                 max(
                     (math.inf if e is None else e.worst(tol.eps, tol.rho, tol.gamma) for e in errs),
                     default=0.0,
-                ),
+                )
             )
-        scores.append((worst, -rel[a], a))
+        # both children are evaluated on their own: what counts is how far each one gets
+        scores.append((sum(halves), -rel[a], a))
     scores.sort()
     axis = scores[0][2]
     return BoxResult(
@@ -336,9 +348,9 @@ def _split(
         accepted=False,
         axis=axis,
         worst=worst_now,
-        eps=math.nan,
-        rho=math.nan,
-        gamma=math.nan,
+        eps=max((e.eps for e in errs_now if e is not None), default=math.nan),
+        rho=max((e.rho for e in errs_now if e is not None), default=math.nan),
+        gamma=max((e.gamma for e in errs_now if e is not None), default=math.nan),
         regions=[],
         nlp_solves=nlp,
         nlp_failures=failures,
@@ -365,10 +377,34 @@ def _unresolved(box: Box, nlp: int, failures: int, reason: str) -> BoxResult:
     )
 
 
-def _stored_region(r: mpqp.CriticalRegion, F: np.ndarray, g: np.ndarray, box: Box) -> dict[str, list]:
+def _explicit(lq: local.LocalQp, box: Box, scfg: SynthConfig, max_regions: int) -> mpqp.MpQpSolution:
+    return mpqp.solve(
+        lq.reduced.qp,
+        np.array(box.lo),
+        np.array(box.hi),
+        r_min=scfg.mpqp.r_min,
+        step=scfg.mpqp.step,
+        max_regions=max_regions,
+    )
+
+
+def _splittable(box: Box, scfg: SynthConfig) -> bool:
+    width = np.array(box.hi) - np.array(box.lo)
+    wide = any(width[a] / 2.0 >= scfg.min_width[a] - 1e-12 for a in range(NP))
+    return wide and len(box.path) < scfg.max_depth
+
+
+def _locate(pieces: list[tuple], x: np.ndarray, tol: float = 1e-7) -> int:
+    for k, (A, b, _, _) in enumerate(pieces):
+        if np.all(A @ x <= b + tol):
+            return k
+    return -1
+
+
+def _stored_region(A: np.ndarray, bb: np.ndarray, F: np.ndarray, g: np.ndarray, box: Box) -> dict[str, list]:
     """Region rows without the partition's box faces (implied by the tree), as plain lists."""
     keep = []
-    for a, b in zip(r.A, r.b, strict=True):
+    for a, b in zip(A, bb, strict=True):
         k = int(np.argmax(np.abs(a)))
         on_axis = abs(abs(a[k]) - 1.0) < 1e-12
         if on_axis and (

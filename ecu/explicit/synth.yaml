@@ -24,9 +24,9 @@ tolerances:
   # fraction of the wheel's full braking force (0.05 = 9 bar at 180 bar); gamma: additional
   # soft-bound violation in units of the slack scaling (6 deg/s, 4.5 deg) or tyre-capacity
   # violation in units of the largest brake force.
-  eps: 0.2
-  rho: 0.1
-  gamma: 0.1
+  eps: 0.5
+  rho: 0.25
+  gamma: 0.25
 
 # eps is relative to max(V*, cost_floor): V of a moderate intervention is ~0.1-0.4.
 cost_floor: 0.05
@@ -35,6 +35,11 @@ min_width: [0.02, 0.01, 1.0, 0.0375]
 max_depth: 24
 # Pseudo-random interior test points per box, besides the vertices, centre and face centres.
 random_points: 6
+# Merge adjacent regions whose union is convex when one law reproduces the other to this
+# fraction of the full braking force (ecu/explicit/merge.py); 0 switches merging off.
+merge_tol: 0.05
+# A box whose explicit solution has more regions than this is split (while it can be).
+max_box_regions: 60
 # Hessian of the local QP: "lagrangian" (exact first-order sensitivity) or "cost" (V only).
 hessian: lagrangian
 

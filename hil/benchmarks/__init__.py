@@ -5,4 +5,4 @@ Each module in :data:`BENCHMARKS` exports ``run(quick: bool) -> dict[str, float 
 Timings live here, never in tests.
 """
 
-BENCHMARKS: list[str] = ["plant", "implicit", "explicit", "bus"]
+BENCHMARKS: list[str] = ["plant", "implicit", "explicit", "bus", "synth"]

@@ -55,6 +55,12 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         help=f"checkpoint file (default: {DEFAULT_CHECKPOINT})",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--max-boxes",
+        type=int,
+        metavar="N",
+        help="stop after evaluating N boxes (kept in the checkpoint; run again to resume); no law is written",
+    )
     p.add_argument("--report", type=Path, metavar="FILE", help="write the synthesis report (JSON)")
     p.set_defaults(func=run)
 
@@ -69,6 +75,8 @@ def configs(controller_path: Path, synth_path: Path) -> tuple[ControllerConfig, 
 def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    if args.max_boxes is not None and args.max_boxes < 0:
+        raise UsageError(f"--max-boxes must be >= 0, got {args.max_boxes}")
     if args.workers is not None and args.scheduler:
         raise UsageError("--workers and --scheduler exclude each other")
     ccfg, scfg, chash = configs(args.controller_config, args.config)
@@ -90,13 +98,23 @@ def run(args: argparse.Namespace) -> int:
             checkpoint=args.checkpoint,
             progress=not args.no_progress,
             workers=workers,
+            max_boxes=args.max_boxes,
         )
     finally:
         if runner is not None:
             runner.close()
-    assert law is not None
-    law.save(args.out)
     text = rep.to_json()
+    if args.report:
+        args.report.parent.mkdir(parents=True, exist_ok=True)
+        args.report.write_text(json.dumps(json.loads(text), indent=2, sort_keys=True) + "\n")
+    if law is None:
+        print(
+            f"brakehil synth: stopped after {rep.boxes_evaluated} boxes in {rep.wall_s:.1f} s on {workers} "
+            f"worker(s); checkpoint {args.checkpoint}",
+            file=sys.stderr,
+        )
+        return 0
+    law.save(args.out)
     print(
         f"brakehil synth: {rep.partitions} partitions, {rep.regions} regions, depth {rep.depth_max}, "
         f"{rep.unresolved} unresolved, {rep.boxes_evaluated} boxes evaluated "
@@ -104,7 +122,4 @@ def run(args: argparse.Namespace) -> int:
         f"law {law.law_hash} -> {args.out}",
         file=sys.stderr,
     )
-    if args.report:
-        args.report.parent.mkdir(parents=True, exist_ok=True)
-        args.report.write_text(json.dumps(json.loads(text), indent=2, sort_keys=True) + "\n")
     return 0
