@@ -154,12 +154,17 @@ def test_lockstep_run_on_vcan0_passes(lockstep: Session, figures) -> None:
         assert timing["latency_ms_p99"] < 20.0
 
 
-def test_realtime_run_on_vcan0_passes(realtime: Session, figures) -> None:
-    figures(**run_figures(realtime), deadlines_asserted=not EMULATED)
-    assert realtime.result.passed, f"R13-H run failed: {realtime.result.summary_entry()}"  # type: ignore[attr-defined]
+def test_realtime_run_on_vcan0(realtime: Session, figures) -> None:
+    """Natively: a healthy run within deadline limits. In the guest the emulated CPU runs the
+    plant slower than real time, so its last frames come after the recording closed (counted
+    as lost) and most ticks miss: there the run must still complete, pass R13-H and carry
+    only valid, gap-free frames."""
     rec, timing = realtime.summary["recording"], realtime.summary["timing"]
-    assert rec["lost_frames"] == 0 and rec["unaccounted_frames"] == 0, rec
+    figures(**run_figures(realtime), lost_frames=rec["lost_frames"], deadlines_asserted=not EMULATED)
+    assert realtime.result.passed, f"R13-H run failed: {realtime.result.summary_entry()}"  # type: ignore[attr-defined]
+    assert rec["unaccounted_frames"] == 0, rec
     assert timing["counter_breaks"] == 0 and timing["invalid_frames"] == 0, timing
+    assert timing["ticks"] > 0.5 * 384, timing
     assert realtime.summary["pressure_checks"]["pass"], realtime.summary["pressure_checks"]
     if not EMULATED:
         assert_healthy_run(realtime)
@@ -210,6 +215,22 @@ def can_receivers(channel: str) -> int:
     return sum(
         1 for path in lists for line in path.read_text().splitlines() if line.split()[:1] == [channel]
     )
+
+
+def status_sequence(codec: Codec, frames: list[can.Message]) -> list[tuple[int, int, int]]:
+    """(tick, mode, active) of every ESC_Status: the ECU's schedule and state machine."""
+    status_id = codec.message("ESC_Status").frame_id
+    seq = []
+    for m in frames:
+        if m.arbitration_id == status_id:
+            s = codec.decode(m).signals
+            seq.append((int(s["ESC_Tick"]), int(s["ESC_Mode"]), int(s["ESC_Active"])))
+    return seq
+
+
+def request_frames(codec: Codec, frames: list[can.Message]) -> list[bytes]:
+    req_id = codec.message("ESC_BrakeRequest").frame_id
+    return [bytes(m.data) for m in frames if m.arbitration_id == req_id]
 
 
 def brake_requests(codec: Codec, frames: list[can.Message]) -> list[tuple[float, float, float, float]]:
@@ -274,3 +295,6 @@ def test_canplayer_replay_reproduces_the_ecu_requests(
     figures(requests=len(got), requests_with_pressure=active, max_abs_diff_bar=round(worst, 3),
             replay_s=round(replay_s, 1), controller=lockstep.controller)  # fmt: skip
     assert worst == 0.0, "replayed requests differ from the recording"
+    # Byte for byte (rolling counter and CRC included), and the same ticks, modes and activity.
+    assert request_frames(codec, replayed) == request_frames(codec, recorded)
+    assert status_sequence(codec, replayed) == status_sequence(codec, recorded)
