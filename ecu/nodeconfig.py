@@ -65,6 +65,8 @@ class PlausibilityConfig:
     yaw_tolerance_radps: float = field(metadata=_m("rad/s", gt=0.0, le=2.0))  # band around each reference
     yaw_tolerance_rel: float = field(metadata=_m("-", ge=0.0, le=2.0))  # ... plus this share of |r|
     debounce_cycles: int = field(metadata=_m("ECU cycles", ge=1, le=100))  # N: disagreeing cycles -> fault
+    model_max_sideslip_rad: float = field(metadata=_m("rad", gt=0.0, le=1.0))  # beyond: no model check
+    brake_free_bar: float = field(metadata=_m("bar", ge=0.0, le=50.0))  # above: the wheel gives no reference
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,149 @@
+"""Sensor plausibility monitors: a yaw rate frozen behind intact E2E is caught, a normal manoeuvre is not.
+
+The plant runs in-process; the monitor sees the signals through the DBC's quantisation
+(plausibility_kit.Watched), as the ECU receives them. No false alarm matters as much as
+detection: an alarm disables ESC in the manoeuvre it exists for, so the sine with dwell is
+checked over the whole series amplitude range, both directions, passive and controlled.
+"""
+
+from __future__ import annotations
+
+import plausibility_kit as kit
+import pytest
+
+from hil.closedloop import InProcessLoop
+from hil.controllers import ControllerUnavailable, make_controller
+from hil.r13h import SisProfile
+
+CFG = kit.NODE.plausibility
+M = kit.NODE.supervision.recovery_cycles
+SERIES = [1.5 + 0.5 * i for i in range(11)]  # 1.5A .. 6.5A
+
+
+def _controller_or_skip(name: str) -> None:
+    try:
+        make_controller(name)
+    except ControllerUnavailable as exc:
+        pytest.skip(str(exc))
+
+
+@pytest.mark.parametrize("direction", ["left", "right"])
+@pytest.mark.parametrize("controller", ["passive", "implicit"])
+def test_no_false_alarm_over_the_swd_series(controller, direction):
+    for a in SERIES:
+        ticks, _ = kit.swd_run(controller, a, direction)
+        m = kit.margins(ticks)
+        assert kit.alarms(ticks) == 0, (controller, direction, a, m)
+        # margins, not just "no alarm": the band is used at most to half, frozen runs far below K
+        assert m["model_band_ratio"] < 0.6, (a, m)
+        assert m["longest_frozen_yaw_rate_dps"] * 3 <= CFG.frozen_yaw_rate_frames, (a, m)
+        assert m["longest_frozen_ay_mps2"] * 2 <= CFG.frozen_ay_frames, (a, m)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("direction", ["left", "right"])
+def test_no_false_alarm_over_the_swd_series_explicit(direction):
+    _controller_or_skip("explicit")
+    for a in SERIES:
+        ticks, _ = kit.swd_run("explicit", a, direction)
+        assert kit.alarms(ticks) == 0, (direction, a, kit.margins(ticks))
+
+
+def test_no_false_alarm_driving_straight_and_in_a_slow_steer():
+    watched = kit.Watched(make_controller("implicit"), kit.monitor())
+    loop = InProcessLoop(kit.PLANT, watched, kit.TEST.closed_loop)
+    straight = SisProfile(direction="left", rate_radps=0.0, max_rad=0.0, t_start_s=0.5)
+    loop.run(_Span(straight, 4.0), v0_mps=kit.TEST.swd.speed_kph / 3.6)
+    assert len(watched.ticks) > 150 and kit.alarms(watched.ticks) == 0
+    sis = SisProfile(direction="right", rate_radps=0.2356, max_rad=2.0, t_start_s=0.5)  # 13.5 deg/s
+    loop.run(_Span(sis, 6.0), v0_mps=kit.TEST.swd.speed_kph / 3.6)
+    assert kit.alarms(watched.ticks) == 0, kit.margins(watched.ticks)
+
+
+class _Span:
+    """A profile cut to a fixed span."""
+
+    def __init__(self, profile: SisProfile, duration_s: float) -> None:
+        self.profile, self.direction, self.duration_s = profile, profile.direction, duration_s
+
+    def swa_rad(self, t_s):
+        return self.profile.swa_rad(t_s)
+
+
+@pytest.mark.parametrize("controller", ["passive", "implicit"])
+@pytest.mark.parametrize("a", [1.5, 5.0, 6.5])
+def test_stuck_yaw_rate_detected_within_bounded_time(controller, a):
+    # frozen in the dwell (as the fault campaign injects it), counter and CRC still valid
+    ticks, _ = kit.swd_run(controller, a, "left", freeze_yaw_at_s=1.6)
+    first = next(t for t in ticks if t.flags.fault)
+    assert 0.0 < first.t_s - 1.6 <= 0.2, first  # 10 ticks at most; 100-160 ms measured
+    assert all(t.flags.fault for t in ticks if 1.8 <= t.t_s <= 3.5)  # held while it lasts
+
+
+def test_yaw_rate_frozen_before_the_manoeuvre_caught_once_the_car_turns():
+    ticks, _ = kit.swd_run("implicit", 5.0, "right", freeze_yaw_at_s=1.0)
+    assert not any(t.flags.fault for t in ticks if t.t_s < 1.5)  # straight: a constant value is legitimate
+    first = next(t for t in ticks if t.flags.fault)
+    assert first.t_s - 1.5 <= 0.1  # the steer starts at 1.5 s
+
+
+def _step(mon, *, r, ay=0.0, swa=0.0, v=22.0, wheels=None, beta=0.0):
+    w = wheels if wheels is not None else (60.0, 60.0, 60.0, 60.0)
+    return mon.step(
+        yaw_rate_dps=r,
+        ay_mps2=ay,
+        swa_deg=swa,
+        wheel_speed_radps=w,
+        p_act_bar=(0.0, 0.0, 0.0, 0.0),
+        beta_deg=beta,
+        v_mps=v,
+        inertial_fresh=True,
+        steering_fresh=True,
+        wheels_fresh=True,
+        sideslip_fresh=True,
+    )
+
+
+def _consistent(r_dps: float, v: float = 22.0) -> dict:
+    """Signals of a steady corner at yaw rate r: wheels and ay agree with it."""
+    rw, t = kit.NODE.estimator.wheel_radius_m, kit.NODE.estimator.track_m
+    d = r_dps * kit.DEG * t / 2.0 / rw
+    base = v / rw
+    return {"r": r_dps, "ay": v * r_dps * kit.DEG, "wheels": (base - d, base + d, base - d, base + d)}
+
+
+def test_model_check_debounces_and_recovers_after_m_plausible_cycles():
+    mon = kit.monitor()
+    for _ in range(5):
+        assert not _step(mon, **_consistent(10.0)).fault
+    bad = _consistent(10.0) | {"r": 30.0}  # 20 deg/s off both references
+    for i in range(CFG.debounce_cycles - 1):
+        assert not _step(mon, **(bad | {"r": 30.0 + 0.1 * i})).fault  # not yet: debounce
+    f = _step(mon, **(bad | {"r": 31.0}))
+    assert f.fault and f.yaw_rate_model and mon.events == 1
+    for i in range(M - 1):
+        f = _step(mon, **_consistent(10.0 + 0.01 * i))
+        assert f.plausible and f.fault  # latched until M plausible cycles
+    assert not _step(mon, **_consistent(10.5)).fault
+
+
+def test_one_reference_suffices_a_braked_axle_or_a_lifted_wheel_is_no_alarm():
+    mon = kit.monitor()
+    sig = _consistent(20.0)
+    w = list(sig["wheels"])
+    w[2] += 5.0  # inner rear wheel keeps its spin (lifted): rear reference wrong
+    for i in range(20):
+        assert not _step(mon, r=20.0 + 0.01 * i, ay=sig["ay"], wheels=tuple(w)).fault
+
+
+def test_frozen_needs_dynamics_elsewhere_and_speed():
+    mon = kit.monitor()
+    for _ in range(3 * CFG.frozen_yaw_rate_frames):  # constant everything: steady state, no alarm
+        assert not _step(mon, **_consistent(10.0)).fault
+    mon.reset()
+    for i in range(3 * CFG.frozen_yaw_rate_frames):  # parked car, ay wandering: too slow to judge
+        assert not _step(mon, r=0.0, ay=0.1 * i, v=1.0).fault
+    mon.reset()
+    flags = [_step(mon, r=5.0, ay=1.0 + 0.1 * i, swa=20.0, v=22.0, beta=0.0) for i in range(12)]
+    hit = next(i for i, f in enumerate(flags) if f.frozen_yaw_rate)
+    assert hit == CFG.frozen_yaw_rate_frames - 1  # the K-th identical frame
