@@ -9,10 +9,13 @@ of their message.
 Tick (:meth:`EcuNode.tick`, every 20 ms): a snapshot of the received state;
 per required message a timeout after ``timeout_cycles`` ticks without a valid
 frame; speed from the wheel speeds and sideslip from the sensor or the on-board
-estimator; the controller's ``step``; the safety layer (requests clamped to
-[0, p_max], NaN replaced by the previous request, degraded mode ramping the
-requests to 0 at a bounded rate until every required message has been fresh
-for ``recovery_cycles`` ticks); then ESC_BrakeRequest, ESC_Status, ESC_Diag,
+estimator; the sensor plausibility monitors (:mod:`ecu.plausibility`: a value
+frozen or at odds with the wheel speeds and kinematics, which E2E cannot see);
+the controller's ``step``; the safety layer (requests clamped to [0, p_max],
+NaN replaced by the previous request, degraded mode on a timeout or an
+implausible value, ramping the requests to 0 at a bounded rate until every
+required message has been fresh and every value plausible for
+``recovery_cycles`` ticks); then ESC_BrakeRequest, ESC_Status, ESC_Diag,
 ESC_RxDiag on the bus.
 
 Two schedules: ``realtime`` ticks on an absolute monotonic schedule
@@ -42,6 +45,7 @@ from dbc.e2e import CounterCheck, CounterStatus
 from ecu.estimator import Estimator
 from ecu.interface import BrakeRequest, Controller, SensorData
 from ecu.nodeconfig import NodeConfig
+from ecu.plausibility import PlausibilityFlags, PlausibilityMonitor
 
 DEG = math.pi / 180.0
 WHEELS = ("FL", "FR", "RL", "RR")
@@ -174,6 +178,7 @@ FAULT_ORDER = (
     "ESC_Fault_RxFrame",
     "ESC_Fault_Law",
     "ESC_Fault_Overrun",
+    "ESC_Fault_Plausibility",
 )
 
 
@@ -210,6 +215,14 @@ class EcuNode:
         self.clock_queue: queue.Queue[tuple[int, float]] = queue.Queue()
         self.rx = RxSupervisor(self.codec, clock_queue=self.clock_queue)
         self.estimator = Estimator(config.estimator, config.period_s)
+        self.plausibility = PlausibilityMonitor(
+            config.plausibility,
+            track_m=config.estimator.track_m,
+            wheel_radius_m=config.estimator.wheel_radius_m,
+            steering_ratio=config.estimator.steering_ratio,
+            period_s=config.period_s,
+            recovery_cycles=config.supervision.recovery_cycles,
+        )
         self.notifier: can.Notifier | None = None
         self.run_index = 0
         self.reset()
@@ -228,6 +241,7 @@ class EcuNode:
         self.run_index = run
         self.controller.reset()
         self.estimator.reset()
+        self.plausibility.reset()
         self.rx.reset()
         self.codec.reset_counters()
         while not self.clock_queue.empty():
@@ -252,16 +266,20 @@ class EcuNode:
             if self.miss_cycles[m] >= sup.timeout_cycles:  # also when never received since the start
                 faults[FAULT_SIGNALS[m]] = True
         timed_out = any(faults[FAULT_SIGNALS[m]] for m in self.required)
-        if timed_out:
-            self.degraded, self.healthy_cycles = True, 0
-        elif self.degraded:
-            self.healthy_cycles += 1
-            if self.healthy_cycles >= sup.recovery_cycles:
-                self.degraded = False
+        sensors, beta_est, beta_sensor = self._sensor_data(tick, snap)
+        plaus = self._plausibility(snap, sensors)
+        implausible = plaus is not None and plaus.fault  # latched until M plausible ticks
+        faults["ESC_Fault_Plausibility"] = implausible
+        if timed_out or implausible:
+            self.degraded = True
+        if self.degraded:  # recovery: M consecutive ticks, every message fresh, every value plausible
+            healthy = not timed_out and (plaus is None or plaus.plausible)
+            self.healthy_cycles = self.healthy_cycles + 1 if healthy else 0
+            if self.healthy_cycles >= sup.recovery_cycles and not implausible:
+                self.degraded, self.healthy_cycles = False, 0
                 self.controller.reset()  # its memory predates the fault
         faults["ESC_Fault_RxFrame"] = snap.rejected_since_last > 0
 
-        sensors, beta_est, beta_sensor = self._sensor_data(tick, snap)
         request = BrakeRequest()
         if sensors is not None and not self.degraded:
             request = self.controller.step(sensors)
@@ -329,6 +347,27 @@ class EcuNode:
             p_act_bar=p_act,  # type: ignore[arg-type]
         )
         return sensors, est.beta_rad, beta_sensor
+
+    def _plausibility(self, snap: RxSnapshot, sensors: SensorData | None) -> PlausibilityFlags | None:
+        """The plausibility monitors on the decoded values (None before every sensor message arrived)."""
+        if sensors is None:
+            return None
+        latest, fresh = snap.latest, snap.fresh
+        ine, ws = latest["VEH_Inertial"], latest["VEH_WheelSpeeds"]
+        side = latest.get("VEH_Sideslip")
+        return self.plausibility.step(
+            yaw_rate_dps=ine["VEH_YawRate"],
+            ay_mps2=ine["VEH_Ay"],
+            swa_deg=latest["VEH_Steering"]["VEH_SWA"],
+            wheel_speed_radps=tuple(ws[f"VEH_WheelSpeed_{w}"] for w in WHEELS),  # type: ignore[arg-type]
+            p_act_bar=sensors.p_act_bar,
+            beta_deg=side["VEH_Beta"] if side is not None else math.nan,
+            v_mps=sensors.v_mps,
+            inertial_fresh="VEH_Inertial" in fresh,
+            steering_fresh="VEH_Steering" in fresh,
+            wheels_fresh="VEH_WheelSpeeds" in fresh,
+            sideslip_fresh="VEH_Sideslip" in fresh,
+        )
 
     def _safe_requests(self, request: BrakeRequest) -> tuple[tuple[float, float, float, float], bool, bool]:
         """Clamp to [0, p_max]; NaN -> previous request; degraded -> bounded ramp to 0."""
@@ -456,6 +495,7 @@ class EcuNode:
             max_lateness_ms=max((r.lateness_ms for r in recs), default=0.0),
             overruns=sum(1 for r in recs if r.faults >> 7 & 1),
             trace=str(trace_path) if trace_path is not None else None,
+            extra={"plausibility_events": float(self.plausibility.events)},
         )
 
 

@@ -8,9 +8,13 @@ checked over the whole series amplitude range, both directions, passive and cont
 
 from __future__ import annotations
 
+import can
 import plausibility_kit as kit
 import pytest
 
+from dbc.codec import Codec
+from ecu.interface import BrakeRequest
+from ecu.node import MODE_ACTIVE, MODE_DEGRADED, EcuNode
 from hil.closedloop import InProcessLoop
 from hil.controllers import ControllerUnavailable, make_controller
 from hil.r13h import SisProfile
@@ -147,3 +151,74 @@ def test_frozen_needs_dynamics_elsewhere_and_speed():
     flags = [_step(mon, r=5.0, ay=1.0 + 0.1 * i, swa=20.0, v=22.0, beta=0.0) for i in range(12)]
     hit = next(i for i, f in enumerate(flags) if f.frozen_yaw_rate)
     assert hit == CFG.frozen_yaw_rate_frames - 1  # the K-th identical frame
+
+
+# -- the ECU node's reaction ------------------------------------------------------------------
+class _Capture(can.BusABC):
+    def __init__(self) -> None:
+        self.frames: list[can.Message] = []
+        super().__init__(channel="capture")
+        self._is_shutdown = True
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.frames.append(msg)
+
+    def _recv_internal(self, timeout):
+        return None, False
+
+
+class _Braking:
+    period_s = 0.02
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, sensors) -> BrakeRequest:
+        return BrakeRequest(p_bar=(100.0, 0.0, 0.0, 0.0), active=True)
+
+
+def test_node_stuck_yaw_rate_sets_the_status_bit_ramps_down_and_recovers_after_m():
+    codec, bus = Codec(), _Capture()
+    node = EcuNode(_Braking(), kit.NODE, bus)
+    sup = kit.NODE.supervision
+    status = []
+
+    def tick(k: int, r_dps: float, r_true: float) -> None:
+        sig = _consistent(r_true)
+        wheels = zip(kit.WHEELS, sig["wheels"], strict=True)
+        frames = {
+            "VEH_Steering": {"VEH_SWA": 30.0, "VEH_SWA_Rate": 0.0},
+            "VEH_Inertial": {"VEH_YawRate": r_dps, "VEH_Ay": sig["ay"], "VEH_Ax": 0.0},
+            "VEH_WheelSpeeds": {f"VEH_WheelSpeed_{w}": x for w, x in wheels},
+            "VEH_BrakePressure": {f"VEH_P_{w}": 0.0 for w in kit.WHEELS},
+            "VEH_Sideslip": {"VEH_Beta": 0.0, "VEH_Vx": 22.0, "VEH_Sideslip_Status": 1},
+        }
+        for name, values in frames.items():
+            node.rx.on_message_received(codec.encode(name, values))
+        node.tick(k, 0.0)
+        st = codec.decode(next(f for f in reversed(bus.frames) if f.arbitration_id == 0x201)).signals
+        status.append((st["ESC_Fault_Plausibility"], st["ESC_Mode"], node.records[-1].p_req_bar[0]))
+
+    k = 0
+    for k in range(10):  # a steer building up: every value plausible, the ECU braking
+        tick(k, 5.0 + 0.5 * k, 5.0 + 0.5 * k)
+    assert status[-1] == (0, MODE_ACTIVE, 100.0)
+    frozen_at = k + 1
+    r_frozen = 5.0 + 0.5 * frozen_at
+    for k in range(frozen_at, frozen_at + 20):  # yaw rate frozen, the rest of the car moving on
+        tick(k, r_frozen, 5.0 + 0.5 * k)
+    first = next(i for i, s in enumerate(status) if s[0])
+    # the K-th identical frame counts from the first frozen one (its value equals the onset's)
+    assert first - frozen_at <= CFG.frozen_yaw_rate_frames - 1
+    assert status[first][1] == MODE_DEGRADED
+    step = sup.ramp_down_bar_per_s * kit.NODE.period_s
+    assert status[first][2] == pytest.approx(100.0 - step)  # the bounded ramp, as for a timeout
+    assert all(s[0] and s[1] == MODE_DEGRADED for s in status[first:])
+    resume = len(status)
+    for k in range(resume, resume + sup.recovery_cycles + 2):  # the sensor is back
+        r = 5.0 + 0.5 * k
+        tick(k, r, r)
+    back = next(i for i in range(resume, len(status)) if status[i][1] != MODE_DEGRADED)
+    assert back - resume + 1 == sup.recovery_cycles  # the M-th plausible tick is normal (as for a timeout)
+    assert status[back][0] == 0 and status[back - 1][0] == 1
+    assert node.report(None).fault_ticks["ESC_Fault_Plausibility"] == back - first
