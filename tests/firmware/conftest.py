@@ -2,29 +2,14 @@
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import pytest
-from fwlaws import FIRMWARE_DIR, controller_block, random_law
+from fwlaws import build, controller_block, random_law
 
-from ecu import codegen
 from ecu.config import DEFAULT_PATH, ControllerConfig
 from ecu.explicit import artifact
 from hil.settings import load
-
-
-def build(law: artifact.Law, out: Path, target: str = "all", storage: str = "double") -> Path:
-    """Generate the tables for ``law`` into ``out`` and run ``make TARGET``; returns the build directory."""
-    gen_dir, build_dir = out / "generated", out / "build"
-    codegen.generate(law, source="test-law", storage=storage).write(gen_dir)
-    subprocess.run(
-        ["make", "-s", "-C", str(FIRMWARE_DIR), target, f"GEN_DIR={gen_dir}", f"BUILD_DIR={build_dir}"],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    return build_dir
 
 
 @pytest.fixture(scope="session")

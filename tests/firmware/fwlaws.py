@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import itertools
 import math
+import subprocess
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import linprog
 
+from ecu import codegen
 from ecu.config import ControllerConfig
 from ecu.explicit import artifact
 
@@ -186,3 +188,16 @@ def adversarial_points(law: artifact.Law) -> np.ndarray:
         for corner in itertools.product(*zip(p.lo, p.hi, strict=True)):
             pts.append(np.array(corner))
     return np.array(pts, dtype=float)
+
+
+def build(law: artifact.Law, out: Path, target: str = "all", storage: str = "double") -> Path:
+    """Generate the tables for ``law`` into ``out`` and run ``make TARGET``; returns the build directory."""
+    gen_dir, build_dir = out / "generated", out / "build"
+    codegen.generate(law, source="test-law", storage=storage).write(gen_dir)
+    subprocess.run(
+        ["make", "-s", "-C", str(FIRMWARE_DIR), target, f"GEN_DIR={gen_dir}", f"BUILD_DIR={build_dir}"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return build_dir

@@ -13,8 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import build
-from fwlaws import REPO, adversarial_points, random_points
+from fwlaws import REPO, adversarial_points, build, random_points
 
 DRIVER = Path(__file__).with_name("asan_driver.py")
 

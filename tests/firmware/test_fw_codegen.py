@@ -9,8 +9,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import build
-from fwlaws import GOLDEN_DIR, REPO, random_law
+from fwlaws import GOLDEN_DIR, REPO, build, random_law
 
 from ecu import codegen
 from ecu.explicit import artifact

@@ -119,7 +119,7 @@ def test_single_call_equals_batch(rand_law, rand_law_lib):
 
 def test_float_storage_build_stays_close(rand_law, tmp_path):
     """The MCU storage type (float tables, double arithmetic): same regions almost everywhere, u close."""
-    from conftest import build
+    from fwlaws import build
 
     fw32 = Firmware(build(rand_law, tmp_path, storage="float") / "libenmpc.so")
     fw64 = Firmware(build(rand_law, tmp_path / "d") / "libenmpc.so")
