@@ -12,11 +12,11 @@ Layout (all tables ``const``; indices in the smallest integer type that fits):
 - tree: ``axis`` (-1 = leaf), ``split`` (storage type), ``left``/``right``/``leaf``;
 - partitions: ``part_region_start[P + 1]`` into the region arrays;
 - regions: ``region_row_start[R + 1]`` into ``row_ref``, ``region_law[R]``;
-- half-planes, deduplicated: ``hp_a[H][4]``, ``hp_b[H]``; a region's row is the
+- half-planes, deduplicated: ``hp[H][5]`` (a, b; one cache line per row); a region's row is the
   reference ``(h << 1) | negate``, so a face two neighbouring regions share with
   opposite orientation is stored once (only bit-identical rows are merged);
-- affine laws, deduplicated: ``law_rows[L][4]`` index the output rows ``urow_f[K][4]``,
-  ``urow_g[K]`` (u_i = f.x + g), themselves deduplicated across laws;
+- affine laws, deduplicated: ``law_rows[L][4]`` index the output rows ``urow[K][5]``
+  (f, g with u_i = f.x + g), themselves deduplicated across laws;
 - layer 2 search trees (``--search auto``, per partition where the worst case beats the
   sequential search): ``part_bst_root[P]`` (-1: sequential), nodes ``bst_hp`` / ``bst_left`` /
   ``bst_right`` (child < 0 is ``~leaf``), leaves ``bst_leaf_start`` into ``bst_cand`` (see
@@ -699,11 +699,19 @@ def generate(
         (types["row"], "enmpc_region_row_start", "[ENMPC_N_REGIONS + 1u]", "first row reference"),
         (types["ref"], "enmpc_row_ref", "[ENMPC_N_ROW_REFS]", "(half-plane << 1) | negate"),
         (types["law"], "enmpc_region_law", "[ENMPC_N_REGIONS]", "affine law of each region"),
-        ("enmpc_store_t", "enmpc_hp_a", "[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS]", "half-plane normals"),
-        ("enmpc_store_t", "enmpc_hp_b", "[ENMPC_N_HALFPLANES]", "half-plane offsets: a.x <= b"),
+        (
+            "enmpc_store_t",
+            "enmpc_hp",
+            "[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS + 1u]",
+            "half-planes a.x <= b: a, b",
+        ),
         (types["urow"], "enmpc_law_rows", "[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]", "output rows of each law"),
-        ("enmpc_store_t", "enmpc_urow_f", "[ENMPC_N_UROWS][ENMPC_N_PARAMS]", "u_i = f.x + g"),
-        ("enmpc_store_t", "enmpc_urow_g", "[ENMPC_N_UROWS]", "u_i = f.x + g"),
+        (
+            "enmpc_store_t",
+            "enmpc_urow",
+            "[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]",
+            "output rows u_i = f.x + g: f, g",
+        ),
         ("double", "enmpc_box_lo", "[ENMPC_N_PARAMS]", "full parameter box"),
         ("double", "enmpc_box_hi", "[ENMPC_N_PARAMS]", "full parameter box"),
         ("double", "enmpc_half_lo", "[ENMPC_N_PARAMS]", "explored half of the box"),
@@ -768,13 +776,10 @@ def generate(
     src.append(
         nested(
             "enmpc_store_t",
-            "enmpc_hp_a",
-            "[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS]",
-            [[_lit(v) for v in row[:N_PARAMS]] for row in hp_rows],
+            "enmpc_hp",
+            "[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS + 1u]",
+            [[_lit(v) for v in row] for row in hp_rows],
         )
-    )
-    src.append(
-        arr("enmpc_store_t", "enmpc_hp_b", "[ENMPC_N_HALFPLANES]", [_lit(r[N_PARAMS]) for r in hp_rows], 4)
     )
     src.append(
         nested(
@@ -787,12 +792,11 @@ def generate(
     src.append(
         nested(
             "enmpc_store_t",
-            "enmpc_urow_f",
-            "[ENMPC_N_UROWS][ENMPC_N_PARAMS]",
-            [[_lit(v) for v in row[:N_PARAMS]] for row in urows],
+            "enmpc_urow",
+            "[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]",
+            [[_lit(v) for v in row] for row in urows],
         )
     )
-    src.append(arr("enmpc_store_t", "enmpc_urow_g", "[ENMPC_N_UROWS]", [_lit(r[N_PARAMS]) for r in urows], 4))
     for name, values in (
         ("enmpc_box_lo", box_lo),
         ("enmpc_box_hi", box_hi),

@@ -74,10 +74,12 @@ mcu: $(SRCS) $(HDRS) mcu/main.c Makefile
 # General checks on everything; the MISRA C:2012 addon on the controller itself (src + tables;
 # the host bench program uses stdio and is not controller code).
 cppcheck:
+	@mkdir -p $(BUILD_DIR)/cppcheck
 	cppcheck --quiet --std=c99 --enable=warning,style,performance,portability,unusedFunction \
 	  --error-exitcode=1 --inline-suppr --suppressions-list=cppcheck.supp \
 	  -Iinclude -Isrc -I$(GEN_DIR) -DENMPC_STORAGE_DOUBLE src $(GEN_DIR)/enmpc_law_data.c bench mcu
 	cppcheck --quiet --std=c99 --addon=misra --error-exitcode=1 --inline-suppr \
+	  --cppcheck-build-dir=$(BUILD_DIR)/cppcheck \
 	  --suppressions-list=cppcheck.supp -Iinclude -Isrc -I$(GEN_DIR) -DENMPC_STORAGE_DOUBLE \
 	  src $(GEN_DIR)/enmpc_law_data.c
 

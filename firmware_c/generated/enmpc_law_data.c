@@ -50,14 +50,10 @@ const uint8_t enmpc_region_law[ENMPC_N_REGIONS] = {
     0u, 1u, 2u, 2u, 3u, 4u
 };
 
-const enmpc_store_t enmpc_hp_a[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS] = {
-    {0.7071067811865475, 0.7071067811865475, 0.0, 0.0},
-    {0.0, 0.0, 0.0, 1.0},
-    {0.0, 1.0, 0.0, 0.0}
-};
-
-const enmpc_store_t enmpc_hp_b[ENMPC_N_HALFPLANES] = {
-    0.1414213562373095, 0.0, 0.05
+const enmpc_store_t enmpc_hp[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS + 1u] = {
+    {0.7071067811865475, 0.7071067811865475, 0.0, 0.0, 0.1414213562373095},
+    {0.0, 0.0, 0.0, 1.0, 0.0},
+    {0.0, 1.0, 0.0, 0.0, 0.05}
 };
 
 const uint8_t enmpc_law_rows[ENMPC_N_LAWS][ENMPC_N_OUTPUTS] = {
@@ -68,32 +64,24 @@ const uint8_t enmpc_law_rows[ENMPC_N_LAWS][ENMPC_N_OUTPUTS] = {
     {13u, 14u, 15u, 16u}
 };
 
-const enmpc_store_t enmpc_urow_f[ENMPC_N_UROWS][ENMPC_N_PARAMS] = {
-    {0.0, 0.0, 0.0, 0.0},
-    {0.0, 0.0, 0.0, 0.0},
-    {0.0, 0.0, 0.0, 0.0},
-    {0.0, 0.0, 0.0, 0.0},
-    {0.0, 0.0, 0.0, 0.0},
-    {-2000.0, 500.0, -10.0, 100.0},
-    {-4000.0, 0.0, -20.0, 0.0},
-    {-1000.0, 200.0, 0.0, 50.0},
-    {-3000.0, -800.0, -5.0, 0.0},
-    {-4500.0, 150.0, -22.5, 450.0},
-    {-1500.0, 0.0, -37.5, 0.0},
-    {-750.0, 600.0, 0.0, 90.0},
-    {-3750.0, -900.0, -12.0, 0.0},
-    {-9000.0, 300.0, -45.0, 900.0},
-    {-3000.0, 0.0, -75.0, 0.0},
-    {-1500.0, 1200.0, 0.0, 180.0},
-    {-7500.0, -1800.0, -24.0, 0.0}
-};
-
-const enmpc_store_t enmpc_urow_g[ENMPC_N_UROWS] = {
-    0.0, -10.0, -20.0, -5.0,
-    -15.0, -100.0, -300.0, -50.0,
-    -400.0, -150.0, -450.0, -75.0,
-    -600.0, -200.0, -500.0, -125.0,
-    -650.0
+const enmpc_store_t enmpc_urow[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u] = {
+    {0.0, 0.0, 0.0, 0.0, 0.0},
+    {0.0, 0.0, 0.0, 0.0, -10.0},
+    {0.0, 0.0, 0.0, 0.0, -20.0},
+    {0.0, 0.0, 0.0, 0.0, -5.0},
+    {0.0, 0.0, 0.0, 0.0, -15.0},
+    {-2000.0, 500.0, -10.0, 100.0, -100.0},
+    {-4000.0, 0.0, -20.0, 0.0, -300.0},
+    {-1000.0, 200.0, 0.0, 50.0, -50.0},
+    {-3000.0, -800.0, -5.0, 0.0, -400.0},
+    {-4500.0, 150.0, -22.5, 450.0, -150.0},
+    {-1500.0, 0.0, -37.5, 0.0, -450.0},
+    {-750.0, 600.0, 0.0, 90.0, -75.0},
+    {-3750.0, -900.0, -12.0, 0.0, -600.0},
+    {-9000.0, 300.0, -45.0, 900.0, -200.0},
+    {-3000.0, 0.0, -75.0, 0.0, -500.0},
+    {-1500.0, 1200.0, 0.0, 180.0, -125.0},
+    {-7500.0, -1800.0, -24.0, 0.0, -650.0}
 };
 
 const double enmpc_box_lo[ENMPC_N_PARAMS] = {
@@ -158,11 +146,9 @@ const uint32_t enmpc_table_bytes = (uint32_t)(
     sizeof(enmpc_region_row_start) +
     sizeof(enmpc_row_ref) +
     sizeof(enmpc_region_law) +
-    sizeof(enmpc_hp_a) +
-    sizeof(enmpc_hp_b) +
+    sizeof(enmpc_hp) +
     sizeof(enmpc_law_rows) +
-    sizeof(enmpc_urow_f) +
-    sizeof(enmpc_urow_g) +
+    sizeof(enmpc_urow) +
     sizeof(enmpc_box_lo) +
     sizeof(enmpc_box_hi) +
     sizeof(enmpc_half_lo) +

@@ -84,11 +84,9 @@ extern const uint8_t enmpc_part_region_start[ENMPC_N_PARTITIONS + 1u]; /**< firs
 extern const uint8_t enmpc_region_row_start[ENMPC_N_REGIONS + 1u]; /**< first row reference */
 extern const uint8_t enmpc_row_ref[ENMPC_N_ROW_REFS]; /**< (half-plane << 1) | negate */
 extern const uint8_t enmpc_region_law[ENMPC_N_REGIONS]; /**< affine law of each region */
-extern const enmpc_store_t enmpc_hp_a[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS]; /**< half-plane normals */
-extern const enmpc_store_t enmpc_hp_b[ENMPC_N_HALFPLANES]; /**< half-plane offsets: a.x <= b */
+extern const enmpc_store_t enmpc_hp[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS + 1u]; /**< half-planes a.x <= b: a, b */
 extern const uint8_t enmpc_law_rows[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]; /**< output rows of each law */
-extern const enmpc_store_t enmpc_urow_f[ENMPC_N_UROWS][ENMPC_N_PARAMS]; /**< u_i = f.x + g */
-extern const enmpc_store_t enmpc_urow_g[ENMPC_N_UROWS]; /**< u_i = f.x + g */
+extern const enmpc_store_t enmpc_urow[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]; /**< output rows u_i = f.x + g: f, g */
 extern const double enmpc_box_lo[ENMPC_N_PARAMS]; /**< full parameter box */
 extern const double enmpc_box_hi[ENMPC_N_PARAMS]; /**< full parameter box */
 extern const double enmpc_half_lo[ENMPC_N_PARAMS]; /**< explored half of the box */

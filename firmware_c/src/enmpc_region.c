@@ -24,10 +24,10 @@ static int enmpc_row_holds(uint32_t ref, const double x[ENMPC_N_PARAMS])
     int holds = 0;
 
     if (hp < ENMPC_N_HALFPLANES) {
-        const enmpc_store_t *a_p = enmpc_hp_a[hp];
+        const enmpc_store_t *a_p = enmpc_hp[hp];
         const double dot = ((double)a_p[0] * x[0]) + ((double)a_p[1] * x[1]) + ((double)a_p[2] * x[2])
                            + ((double)a_p[3] * x[3]);
-        const double b = (double)enmpc_hp_b[hp];
+        const double b = (double)a_p[ENMPC_N_PARAMS];
         if ((ref & 1u) != 0u) {
             if ((-dot) <= ((-b) + ENMPC_REGION_TOL)) {
                 holds = 1;
@@ -175,9 +175,9 @@ void enmpc_affine_eval(uint32_t law, const double x[ENMPC_N_PARAMS], double u[EN
     for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
         const uint32_t k = (uint32_t)enmpc_law_rows[law][i];
         if (k < ENMPC_N_UROWS) {
-            const enmpc_store_t *f_p = enmpc_urow_f[k];
+            const enmpc_store_t *f_p = enmpc_urow[k];
             u[i] = ((double)f_p[0] * x[0]) + ((double)f_p[1] * x[1]) + ((double)f_p[2] * x[2])
-                   + ((double)f_p[3] * x[3]) + (double)enmpc_urow_g[k];
+                   + ((double)f_p[3] * x[3]) + (double)f_p[ENMPC_N_PARAMS];
         } else {
             u[i] = NAN; /* malformed table: layer 3 rejects a non-finite control */
         }

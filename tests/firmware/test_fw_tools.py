@@ -23,9 +23,13 @@ def _need(tool: str, package: str) -> None:
         pytest.fail(f"{tool} not installed: apt-get install {package} (make setup installs it)")
 
 
-def test_cppcheck_is_clean():
+def test_cppcheck_is_clean(tmp_path):
     _need("cppcheck", "cppcheck")
-    proc = subprocess.run(["make", "-s", "-C", str(FIRMWARE_DIR), "cppcheck"], capture_output=True, text=True)
+    proc = subprocess.run(
+        ["make", "-s", "-C", str(FIRMWARE_DIR), "cppcheck", f"BUILD_DIR={tmp_path}"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
