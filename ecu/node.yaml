@@ -25,15 +25,15 @@ estimator:
 
 plausibility:                   # ecu/plausibility.py; a fault here -> degraded mode, as a timeout
   min_speed_mps: 5.0            # 18 km/h: below, ay / v and the wheel-speed difference are too coarse
-  frozen_yaw_rate_frames: 10    # K: 10 ticks (200 ms) bit-identical yaw rate while ay or SWA moves
+  frozen_yaw_rate_frames: 6     # K: 6 ticks (120 ms) bit-identical yaw rate while ay or SWA moves
   frozen_ay_frames: 10          # K: 10 ticks bit-identical ay while the yaw rate or SWA moves
   frozen_swa_frames: 500        # K: 10 s; a held steering wheel is legitimate (dwell, steady cornering, the
                                 #   4.2 s tail of an SWD: the longest hold with yaw and ay moving)
-  activity_ay_mps2: 0.5         # span of ay over the frozen window that counts as dynamics
+  activity_ay_mps2: 0.2         # span of ay over the frozen window that counts as dynamics
   activity_yaw_rate_radps: 0.035  # 2 deg/s span of the yaw rate, ditto
   activity_swa_rad: 0.087       # 5 deg span of the steering-wheel angle, ditto
   yaw_tolerance_radps: 0.07     # 4 deg/s band around each reference
-  yaw_tolerance_rel: 0.3        # plus 30 % of |r|
+  yaw_tolerance_rel: 0.1        # plus 10 % of |r|
   debounce_cycles: 3            # N: 3 ticks (60 ms) disagreeing with every reference -> fault
   model_max_sideslip_rad: 0.175 # 10 deg: beyond, the car slides and the references lose their meaning
   brake_free_bar: 1.0           # a wheel with more actual pressure is braked: its axle gives no reference

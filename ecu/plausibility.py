@@ -17,7 +17,7 @@ angle for ay, the yaw rate AND ay for the steering angle. Without dynamics in
 the others (straight driving, steady cornering) a constant value is legitimate
 and nothing is flagged. A steering wheel held still while the car reacts is a
 legitimate state (the dwell of a sine with dwell, ESC braking in a steady
-corner), so its window is long (5 s): the steering check only catches a sensor
+corner), so its window is long (10 s): the steering check only catches a sensor
 frozen through a long manoeuvre.
 
 Model-based yaw rate. References, each good where another is weak: the wheel-speed
