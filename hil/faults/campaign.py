@@ -102,7 +102,7 @@ CASES: tuple[Fault, ...] = (
     Fault("unknown_id", "unknown_id", L, "discard", T_ON, 0.3, message="VEH_Steering", seed=5),
     Fault("flood", "flood", R, "discard", T_ON, 0.5, load=0.98),
     Fault("stale", "drop", L, "degraded", T_ON, 0.5, message="VEH_WheelSpeeds"),
-    Fault("stuck", "stuck", L, "none_defined", T_ON, 0.4, message="VEH_Inertial", signal="VEH_YawRate"),
+    Fault("stuck", "stuck", L, "degraded", T_ON, 0.4, message="VEH_Inertial", signal="VEH_YawRate"),
     Fault(
         "out_of_range",
         "raw_value",
@@ -498,8 +498,9 @@ def flood_rate_hz(codec: Codec, load: float) -> float:
 
 
 # -- evaluation ----------------------------------------------------------------------------
-# Fault bits that report a received-frame problem (a timeout, a rejected frame). ESC_Fault_Law
-# (controller fallback) and ESC_Fault_Overrun (deadline) are the ECU's own and counted apart.
+# Fault bits that report a problem with what the ECU received (a timeout, a rejected frame, an
+# implausible value behind intact E2E). ESC_Fault_Law (controller fallback) and ESC_Fault_Overrun
+# (deadline) are the ECU's own and counted apart.
 RX_FAULTS = (
     "ESC_Fault_Steering",
     "ESC_Fault_Inertial",
@@ -507,6 +508,7 @@ RX_FAULTS = (
     "ESC_Fault_BrakePressure",
     "ESC_Fault_Sideslip",
     "ESC_Fault_RxFrame",
+    "ESC_Fault_Plausibility",
 )
 
 
@@ -516,7 +518,7 @@ class _Tick:
     t_s: float
     p: tuple[float, ...]
     mode: int
-    faults: frozenset[str]  # received-frame fault bits set (RX_FAULTS)
+    faults: frozenset[str]  # received-frame and plausibility fault bits set (RX_FAULTS)
     own_faults: frozenset[str]  # ESC_Fault_Law, ESC_Fault_Overrun
     rx_total: int
     unsafe: bool

@@ -69,7 +69,7 @@ class Fault:
     ``message`` None means every sensor message of the plant (a burst on the whole
     segment). ``reaction`` is the defined reaction (ecu/SAFETY.md): ``discard``
     (invalid frames rejected and counted, control continues), ``degraded`` (signal
-    timeout -> ramp to 0 -> recovery), ``failsafe`` (the hydraulic unit releases on
+    timeout or implausible value -> ramp to 0 -> recovery), ``failsafe`` (the hydraulic unit releases on
     its request timeout), ``none_defined`` (no reaction is specified for it).
     """
 

@@ -25,12 +25,12 @@ CONTROLLER = "implicit"
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     return run_campaign(
-        controller=CONTROLLER, work_dir=tmp_path_factory.mktemp("faults"), only=(*QUICK, "kill_ecu")
+        controller=CONTROLLER, work_dir=tmp_path_factory.mktemp("faults"), only=(*QUICK, "stuck", "kill_ecu")
     )
 
 
 def test_quick_campaign_every_fault_detected_nothing_unsafe_nothing_lost(quick):
-    assert {r.fault for r in quick.cases} == {*QUICK, "kill_ecu"}
+    assert {r.fault for r in quick.cases} == {*QUICK, "stuck", "kill_ecu"}
     for r in quick.cases:
         assert r.injected and r.frames_affected >= 0, r.to_json()
         assert r.detected, r.to_json()
@@ -65,6 +65,16 @@ def test_lockstep_detection_within_n_cycles_and_degraded_ramp_reaches_zero(quick
     # fully absorbed: the requests equal the fault-free run's, tick by tick (lockstep is deterministic)
     assert by["unknown_id"].extra["max_request_deviation_bar"] == 0.0
     assert by["crc"].extra["max_request_deviation_bar"] > 0.0  # degraded mode did change them
+
+
+def test_stuck_yaw_rate_behind_intact_e2e_is_caught_by_the_plausibility_bit(quick):
+    r = next(r for r in quick.cases if r.fault == "stuck")
+    assert r.detected_by == "ESC_Status ESC_Fault_Plausibility", r.to_json()
+    assert r.extra["ecu_rejected"] == {k: 0 for k in r.extra["ecu_rejected"]}  # every frame was valid
+    # frozen-value check: K identical frames while ay moves (in the dwell the steering is still)
+    assert 0.0 < r.detection_ms <= 200.0, r.to_json()
+    assert r.extra["degraded_ticks"] > 0 and r.recovered
+    assert r.extra["max_request_deviation_bar"] > 0.0  # what the frozen value did before detection
 
 
 def test_requests_stopping_release_the_hydraulics(quick):
@@ -117,7 +127,8 @@ def test_full_campaign(tmp_path):
     assert s["unsafe_requests"] == 0 and s["lost_frames"] == 0 and s["ramp_violations"] == 0
     assert not s["not_recovered"]
     lock = [c for c in defined if c["mode"] == "lockstep"]
-    assert all(c["detection_ms"] <= 80.0 for c in lock)
+    assert all(c["detection_ms"] <= 80.0 for c in lock if c["fault"] != "stuck")
+    assert next(c for c in lock if c["fault"] == "stuck")["detection_ms"] <= 200.0
     flood = next(c for c in d["cases"] if c["fault"] == "flood")
     assert flood["extra"]["bus_load"] >= 0.9
     assert r.returncode in (0, 1) and "Traceback" not in r.stderr
