@@ -33,8 +33,9 @@ sideslip rate in transients). The yaw rate is implausible when it disagrees with
 EVERY available reference by more than the band
 ``yaw_tolerance_radps + yaw_tolerance_rel * |r|`` for N consecutive ticks. Beyond
 ``model_max_sideslip_rad`` (a car sliding sideways: wheel speeds and the speed
-estimate lose their meaning, the neglected ``v' tan beta`` grows) the model check
-holds its count; the frozen-value check still runs.
+estimate lose their meaning, the neglected ``v' tan beta`` grows), at this tick or
+the previous one (the sideslip rate spans both), the model check holds its count;
+the frozen-value check still runs.
 
 Reaction (in the ECU node): a plausibility fault puts the ECU in degraded mode,
 as a signal timeout does; ``plausible`` tells the node whether this tick counts
@@ -175,9 +176,9 @@ class PlausibilityMonitor:
         beta_rate = None
         if beta is not None and self._beta_prev is not None:
             beta_rate = (beta - self._beta_prev) / self.period_s
+        sliding = any(x is not None and abs(x) > c.model_max_sideslip_rad for x in (beta, self._beta_prev))
         self._beta_prev = beta
         res_w = res_k = math.nan
-        sliding = beta is not None and abs(beta) > c.model_max_sideslip_rad
         if moving and not sliding:
             res_k = r - _kinematic_yaw_rate(ay_mps2, v_mps, beta, beta_rate)
             res_w = self._wheel_residual(r, swa, wheel_speed_radps, p_act_bar)

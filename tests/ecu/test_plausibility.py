@@ -38,10 +38,22 @@ def test_no_false_alarm_over_the_swd_series(controller, direction):
         ticks, _ = kit.swd_run(controller, a, direction)
         m = kit.margins(ticks)
         assert kit.alarms(ticks) == 0, (controller, direction, a, m)
-        # margins, not just "no alarm": the band used to 0.61 at most, frozen runs a third of K
+        # margins, not just "no alarm": the band used to 0.53 at most, frozen runs a third of K
         assert m["model_band_ratio"] < 0.7, (a, m)
         assert m["longest_frozen_yaw_rate_dps"] * 3 <= CFG.frozen_yaw_rate_frames, (a, m)
         assert m["longest_frozen_ay_mps2"] * 2 <= CFG.frozen_ay_frames, (a, m)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("direction", ["left", "right"])
+@pytest.mark.parametrize("controller", ["passive", "implicit"])
+def test_no_false_alarm_up_to_the_end_of_the_regulation_series(controller, direction):
+    # A = 24.5 deg: the series runs on to 11.5A (281.8 deg >= 270 deg); the passive car spins
+    for a in [7.0 + 0.5 * i for i in range(10)]:
+        ticks, _ = kit.swd_run(controller, a, direction)
+        m = kit.margins(ticks)
+        assert kit.alarms(ticks) == 0, (controller, direction, a, m)
+        assert m["model_band_ratio"] < 0.9, (a, m)
 
 
 @pytest.mark.slow
