@@ -36,6 +36,7 @@ hash) lets an interrupted synthesis resume without re-evaluating boxes.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -164,6 +165,7 @@ class BoxResult:
     unresolved: bool = False
     reason: str = ""
     coverage: float = 1.0
+    cpu_s: float = 0.0  # process CPU time of the evaluation (not part of the law)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True, separators=(",", ":"))
@@ -202,6 +204,15 @@ def test_points(box: Box, n_random: int) -> np.ndarray:
 
 
 def evaluate_box(
+    box: Box, ccfg: ControllerConfig, scfg: SynthConfig, full_lo: tuple, full_hi: tuple
+) -> BoxResult:
+    """Evaluate one box (a pure function of its arguments; runs on any worker)."""
+    t0 = time.process_time()
+    res = _evaluate_box(box, ccfg, scfg, full_lo, full_hi)
+    return dataclasses.replace(res, cpu_s=time.process_time() - t0)
+
+
+def _evaluate_box(
     box: Box, ccfg: ControllerConfig, scfg: SynthConfig, full_lo: tuple, full_hi: tuple
 ) -> BoxResult:
     """Evaluate one box (a pure function of its arguments; runs on any worker)."""
@@ -506,6 +517,7 @@ class SynthReport:
     unresolved: int
     nlp_solves: int
     wall_s: float
+    cpu_s: float  # CPU time of all box evaluations (load independent; wall ~ cpu_s / workers)
     workers: int
     complete: bool
 
@@ -583,7 +595,8 @@ def synthesize(
         bar.close()
     wall = time.perf_counter() - t0
     if stopped:
-        rep = SynthReport(evaluated, from_ck, 0, 0, 0, 0, 0, wall, workers, complete=False)
+        cpu = sum(r.cpu_s for r in ck.done.values())
+        rep = SynthReport(evaluated, from_ck, 0, 0, 0, 0, 0, wall, cpu, workers, complete=False)
         return None, rep
     law = build_law(
         ccfg,
@@ -603,6 +616,7 @@ def synthesize(
         unresolved=int(law.stats["unresolved"]),
         nlp_solves=int(law.stats["nlp_solves"]),
         wall_s=wall,
+        cpu_s=sum(r.cpu_s for r in ck.done.values() if r.path in boxes),
         workers=workers,
         complete=True,
     )

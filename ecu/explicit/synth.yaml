@@ -1,19 +1,22 @@
 # Explicit NMPC synthesis (seed Section 4.1): parameter box, tolerances, splitting limits.
 # Parameters x_p = [e_psidot (rad/s), alpha_R (rad), v (m/s), delta (rad, road wheel)], SI.
 
+# The envelope of the implicit NMPC's closed loop over the whole R13-H series (42 runs, both
+# directions, A = 24.5 deg; brakehil series --controller implicit): |e| <= 0.486 rad/s,
+# |alpha_R| <= 0.116 rad, |delta| <= 0.283 rad, v >= 14.6 m/s while the ESC is active
+# (13.7 m/s at the end of the 270 deg runs). The box covers it with a little margin; outside
+# it the law is evaluated at the nearest point of the box (clamped and flagged).
 box:
-  # Yaw-rate error: the reference (19) saturates at ay_max / v (0.38 rad/s at 80 km/h) and the
-  # sine with dwell reverses it within 0.7 s, so the error reaches about twice that; beyond
-  # a few times e_max the law is saturated braking and costs one region per partition.
+  # Yaw-rate error: the reference (19) saturates at ay_max / v (0.37 rad/s at 80 km/h) and
+  # the sine with dwell reverses it within 0.7 s, so the error reaches about 1.3 times that.
   e_max_radps: 0.5
-  # Rear slip angle: the bound is 4.5 deg; a stabilised vehicle stays well inside 11.5 deg.
+  # Rear slip angle: the bound is 4.5 deg; the controlled SUV stays inside 6.7 deg.
   alpha_r_max_rad: 0.12
-  # Speed: the test starts at 80 +- 2 km/h (upper edge 82.8 km/h) and the braking of the
-  # controlled SUV over the 19 runs takes it down to about 60 km/h; v_min = 46.8 km/h leaves
-  # margin. Below it the law is evaluated at v_min (clamped, flagged).
+  # Speed: 80 +- 2 km/h at the start (upper edge 82.8 km/h); the controlled SUV brakes down
+  # to 52.7 km/h while the ESC acts, v_min = 50.4 km/h.
   v_min_mps: 14.0
   v_max_mps: 23.0
-  # Road-wheel angle: 300 deg of steering-wheel angle / steering ratio 16 = 0.327 rad.
+  # Road-wheel angle: 270.9 deg of steering-wheel angle (final run) / steering ratio 16.
   delta_max_rad: 0.3
 
 # Point symmetry (Section 4.2): explore e_psidot >= 0 only; the other half is mirrored.
@@ -21,17 +24,20 @@ symmetry_axis: 0
 
 tolerances:
   # Definitions in ecu/explicit/local.py. eps: relative cost error (sub-optimality); rho:
-  # fraction of the wheel's full braking force (0.05 = 9 bar at 180 bar); gamma: additional
+  # fraction of the wheel's full braking force (0.1 = 18 bar at 180 bar); gamma: additional
   # soft-bound violation in units of the slack scaling (6 deg/s, 4.5 deg) or tyre-capacity
-  # violation in units of the largest brake force.
-  eps: 0.5
-  rho: 0.25
-  gamma: 0.25
+  # violation in units of the largest brake force. They bound the error at the test points,
+  # which include the box vertices where the local QP extrapolates furthest; inside the boxes
+  # the errors are several times smaller (brakehil validate reports them). Tighter values
+  # exceed the seed's complexity (rho 0.25: about 5,700 regions; 0.15: about 11,000).
+  eps: 0.6
+  rho: 0.3
+  gamma: 0.3
 
 # eps is relative to max(V*, cost_floor): V of a moderate intervention is ~0.1-0.4.
 cost_floor: 0.05
 # Smallest box width per parameter (a box is not split below twice this).
-min_width: [0.02, 0.01, 1.0, 0.0375]
+min_width: [0.03, 0.015, 1.5, 0.075]
 max_depth: 24
 # Pseudo-random interior test points per box, besides the vertices, centre and face centres.
 random_points: 6
@@ -39,7 +45,7 @@ random_points: 6
 # fraction of the full braking force (ecu/explicit/merge.py); 0 switches merging off.
 merge_tol: 0.05
 # A box whose explicit solution has more regions than this is split (while it can be).
-max_box_regions: 60
+max_box_regions: 150
 # Hessian of the local QP: "lagrangian" (exact first-order sensitivity) or "cost" (V only).
 hessian: lagrangian
 

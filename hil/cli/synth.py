@@ -118,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"brakehil synth: {rep.partitions} partitions, {rep.regions} regions, depth {rep.depth_max}, "
         f"{rep.unresolved} unresolved, {rep.boxes_evaluated} boxes evaluated "
-        f"({rep.boxes_from_checkpoint} from the checkpoint) in {rep.wall_s:.1f} s on {workers} worker(s); "
+        f"({rep.boxes_from_checkpoint} from the checkpoint) in {rep.wall_s:.1f} s wall "
+        f"({rep.cpu_s:.0f} s CPU) on {workers} worker(s); "
         f"law {law.law_hash} -> {args.out}",
         file=sys.stderr,
     )
