@@ -10,15 +10,19 @@ by at least one step from one 20 ms tick to the next whenever the car manoeuvres
 (a yaw rate swinging +-20 deg/s at 0.7 Hz passes a whole step in well under a
 millisecond except at its extrema, where it stays within one step for a few ms
 only). A signal is flagged when its decoded value stays identical, bit for bit,
-for K consecutive fresh frames while the car moves faster than ``min_speed_mps``
-AND an independent signal spans more than its activity threshold over the same
-frames: ay or the steering angle for the yaw rate, the yaw rate or the steering
-angle for ay, the yaw rate AND ay for the steering angle. Without dynamics in
-the others (straight driving, steady cornering) a constant value is legitimate
-and nothing is flagged. A steering wheel held still while the car reacts is a
-legitimate state (the dwell of a sine with dwell, ESC braking in a steady
-corner), so its window is long (10 s): the steering check only catches a sensor
-frozen through a long manoeuvre.
+over K consecutive ticks that brought a fresh frame of its message (the ECU takes
+the latest 10 ms frame every 20 ms), while the car moves faster than
+``min_speed_mps`` AND an independent signal spans more than its activity
+threshold over the same ticks: ay or the steering angle for the yaw rate, the yaw
+rate or the steering angle for ay, the yaw rate AND ay for the steering angle.
+Without dynamics in the others (straight driving, steady cornering) a constant
+value is legitimate and nothing is flagged. The false-alarm margin is K against
+the longest bit-identical run seen while the others moved, over the sine-with-dwell
+series (tests/ecu/test_plausibility.py): 2 ticks for the yaw rate (K = 6), 5 for
+ay (K = 10). A steering wheel held still while the car reacts is a legitimate
+state (the dwell of a sine with dwell, ESC braking in a steady corner, 4.2 s in
+the tail of an SWD), so its window is long (10 s): the steering check only
+catches a sensor frozen through a long manoeuvre.
 
 Model-based yaw rate. References, each good where another is weak: the wheel-speed
 difference across an axle, rear ``(v_RR - v_RL) / track`` and front
@@ -61,7 +65,7 @@ class PlausibilityFlags:
     frozen_yaw_rate: bool
     frozen_ay: bool
     frozen_swa: bool
-    yaw_rate_model: bool  # disagreeing with both references for N ticks
+    yaw_rate_model: bool  # disagreeing with every available reference for N ticks
     plausible: bool  # no check failing at this tick (counts towards recovery)
     fault: bool  # latched: set on any check, cleared after M consecutive plausible ticks
     residual_wheels_radps: float  # r - the nearer free-rolling axle's yaw rate; NaN: none / too slow
