@@ -47,6 +47,7 @@ START_TIMEOUT_S = 900.0  # imports and numba loading on the emulated CPU take mi
 ECU_IDS_PREFIX = "ESC_"
 OVERRUN_FAULT = "ESC_Fault_Overrun"
 EMULATED = os.environ.get("BRAKEHIL_VCAN") == "vm"  # set by tools/vcan-vm in its QEMU guest
+EMULATED_SLOWDOWN = 10.0
 
 
 def controller_under_test() -> str:
@@ -66,6 +67,18 @@ class Session:
     capture: list[can.Message]
     capture_path: Path
     wall_s: float
+
+
+def stretch_node_waits(loop, factor: float) -> None:
+    """Give the node processes ``factor`` times the harness's answer timeouts (which are sized
+    for a real CPU): on the emulated one a lockstep run takes ~15x its simulated time."""
+    for node in (loop.plant, loop.ecu):
+        wait = node.wait
+
+        def patient(event: str, timeout_s: float, _wait=wait) -> dict:
+            return _wait(event, timeout_s * factor)
+
+        node.wait = patient
 
 
 def run_session(mode: str, tmp: Path, candump_type: type) -> Session:
@@ -90,6 +103,8 @@ def run_session(mode: str, tmp: Path, candump_type: type) -> Session:
         loop = BusLoop(controller, bus="socketcan", mode=mode, channel="vcan0", record_dir=record_dir,
                        start_timeout_s=START_TIMEOUT_S)  # fmt: skip
         with loop:
+            if EMULATED:
+                stretch_node_waits(loop, EMULATED_SLOWDOWN)
             result = run_swd(loop, test, parse_amplitude(AMPLITUDE, A_DEG), "left")
         summary = loop.finish()
     finally:
