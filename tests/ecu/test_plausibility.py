@@ -62,7 +62,10 @@ def test_no_false_alarm_over_the_swd_series_explicit(direction):
     _controller_or_skip("explicit")
     for a in SERIES:
         ticks, _ = kit.swd_run("explicit", a, direction)
-        assert kit.alarms(ticks) == 0, (direction, a, kit.margins(ticks))
+        m = kit.margins(ticks)
+        assert kit.alarms(ticks) == 0, (direction, a, m)
+        assert m["model_band_ratio"] < 0.7, (a, m)
+        assert m["longest_frozen_yaw_rate_dps"] * 3 <= CFG.frozen_yaw_rate_frames, (a, m)
 
 
 def test_no_false_alarm_driving_straight_and_in_a_slow_steer():
@@ -94,6 +97,13 @@ def test_stuck_yaw_rate_detected_within_bounded_time(controller, a):
     first = next(t for t in ticks if t.flags.fault)
     assert 0.0 < first.t_s - 1.6 <= 0.2, first  # within 10 ticks
     assert all(t.flags.fault for t in ticks if 1.8 <= t.t_s <= 3.5)  # held while it lasts
+
+
+def test_stuck_yaw_rate_detected_with_the_explicit_law():
+    _controller_or_skip("explicit")
+    ticks, _ = kit.swd_run("explicit", 5.0, "right", freeze_yaw_at_s=1.6)
+    first = next(t for t in ticks if t.flags.fault)
+    assert 0.0 < first.t_s - 1.6 <= 0.2, first
 
 
 def test_yaw_rate_frozen_before_the_manoeuvre_caught_once_the_car_turns():
