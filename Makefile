@@ -46,8 +46,12 @@ test-vcan: setup
 	NUMBA_CPU_NAME=generic $(PY) tools/vcan/warm_numba.py
 	tools/vcan-vm -- $(PY) -m pytest -q -p no:hypothesispytest --confcutdir=tests/vcan -m vcan tests/vcan
 
+# The main job: the whole R13-H series with the explicit ECU (generated C law through ctypes) in its own
+# process on the best available bus (vcan0 when it exists, else udp multicast), lockstep; the passive SUV
+# in-process beside it for the comparison plots.
 hil: setup
-	$(BRAKEHIL) series --controller passive --bus none --out $(OUT)
+	$(BRAKEHIL) series --controller passive --bus none --out $(OUT)/passive --no-report
+	$(BRAKEHIL) series --controller explicit --bus auto --mode lockstep --out $(OUT)/explicit --compare $(OUT)/passive
 
 lint: venv
 	$(VENV)/bin/ruff check .
