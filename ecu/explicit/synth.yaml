@@ -43,7 +43,7 @@ max_depth: 24
 random_points: 6
 # Merge adjacent regions whose union is convex when one law reproduces the other to this
 # fraction of the full braking force (ecu/explicit/merge.py); 0 switches merging off.
-merge_tol: 0.05
+merge_tol: 0.08
 # A box whose explicit solution has more regions than this is split (while it can be).
 max_box_regions: 150
 # Hessian of the local QP: "lagrangian" (exact first-order sensitivity) or "cost" (V only).
