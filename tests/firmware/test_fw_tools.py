@@ -13,7 +13,7 @@ import shutil
 import subprocess
 
 import pytest
-from fwlaws import FIRMWARE_DIR
+from fwlaws import FIRMWARE_DIR, GOLDEN_DIR
 
 
 def _need(tool: str, package: str) -> None:
@@ -24,9 +24,11 @@ def _need(tool: str, package: str) -> None:
 
 
 def test_cppcheck_is_clean(tmp_path):
+    """All hand-written C plus generated tables of the golden law: the generator writes the same code
+    whatever the law, and analysing the committed law's megabytes of constants takes many minutes."""
     _need("cppcheck", "cppcheck")
     proc = subprocess.run(
-        ["make", "-s", "-C", str(FIRMWARE_DIR), "cppcheck", f"BUILD_DIR={tmp_path}"],
+        ["make", "-s", "-C", str(FIRMWARE_DIR), "cppcheck", f"BUILD_DIR={tmp_path}", f"GEN_DIR={GOLDEN_DIR}"],
         capture_output=True,
         text=True,
     )
