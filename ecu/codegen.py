@@ -49,26 +49,7 @@ DEFAULT_OUT = REPO_ROOT / "firmware_c" / "generated"
 REGENERATE = "brakehil codegen  (or: python -m ecu.codegen)"
 N_PARAMS = 4
 N_OUTPUTS = 4
-CONTROLLER_KEYS = (
-    "m_kg",
-    "lf_m",
-    "lr_m",
-    "track_m",
-    "steering_ratio",
-    "kus",
-    "g_mps2",
-    "ay_max_mps2",
-    "cm",
-    "ck",
-    "e_max_radps",
-    "alpha_max_rad",
-    "v_min_mps",
-    "wheel_radius_m",
-    "brake_gain_front_nm_per_bar",
-    "brake_gain_rear_nm_per_bar",
-    "p_max_bar",
-    "ts_s",
-)
+CONTROLLER_KEYS = artifact.CONTROLLER_KEYS  # the artifact format owns the list
 STORAGE_BYTES = {"float": 4, "double": 8}
 # Layer 2 per partition: "auto" builds a search tree where its worst case beats the sequential
 # search; "sequential" never does.

@@ -20,6 +20,7 @@ from scipy.optimize import linprog
 from ecu import codegen
 from ecu.config import ControllerConfig
 from ecu.explicit import artifact
+from ecu.explicit.synth import controller_constants
 
 REPO = Path(__file__).resolve().parents[2]
 FIRMWARE_DIR = REPO / "firmware_c"
@@ -27,27 +28,8 @@ GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 
 
 def controller_block(c: ControllerConfig) -> dict[str, float]:
-    """The artifact's ``controller`` constants for a ControllerConfig."""
-    return {
-        "m_kg": c.vehicle.mass_kg,
-        "lf_m": c.vehicle.lf_m,
-        "lr_m": c.vehicle.lr_m,
-        "track_m": c.vehicle.track_m,
-        "steering_ratio": c.vehicle.steering_ratio,
-        "kus": c.references.understeer_gradient_rad,
-        "g_mps2": c.vehicle.gravity_mps2,
-        "ay_max_mps2": c.references.ay_max_mps2,
-        "cm": c.references.cm,
-        "ck": c.references.ck,
-        "e_max_radps": c.ocp.e_max_radps,
-        "alpha_max_rad": c.ocp.alpha_r_max_rad,
-        "v_min_mps": c.esc.v_min_mps,
-        "wheel_radius_m": c.brakes.wheel_radius_m,
-        "brake_gain_front_nm_per_bar": c.brakes.gain_front_nm_per_bar,
-        "brake_gain_rear_nm_per_bar": c.brakes.gain_rear_nm_per_bar,
-        "p_max_bar": c.brakes.p_max_bar,
-        "ts_s": c.ocp.ts_s,
-    }
+    """The artifact's ``controller`` constants for a ControllerConfig (as the synthesis writes them)."""
+    return controller_constants(c)
 
 
 def _nonempty(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
