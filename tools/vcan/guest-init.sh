@@ -35,8 +35,6 @@ mount -t 9p -o "$P9,cache=none" ctl /ctl || fail "mount 9p share ctl (the contro
 . /ctl/params.sh
 
 mount -t 9p -o "$P9,ro,cache=loose" hostroot /mnt/host || fail "mount 9p share hostroot (/ read-only)"
-mount -t 9p -o "$P9,cache=loose" share "/mnt/host$SHARE_DIR" \
-    || fail "mount 9p share for $SHARE_DIR (writable)"
 
 R=/mnt/host
 mount -t proc proc "$R/proc" || fail "mount proc in the chroot"
@@ -51,6 +49,11 @@ mkdir -p "$R/run/vcan-vm"
 mount -o bind /ctl "$R/run/vcan-vm" || fail "bind the control share into the chroot"
 mkdir -p "$R/run/vcan-vm-state"
 mount -t 9p -o "$P9,cache=none" state "$R/run/vcan-vm-state" || fail "mount 9p share state (guest caches)"
+# The working tree last: it may live under /tmp or /run (a CI clone), which the tmpfs mounts above
+# would otherwise hide; its mount point then has to be made in that tmpfs.
+mkdir -p "$R$SHARE_DIR" 2>/dev/null || true
+mount -t 9p -o "$P9,cache=loose" share "$R$SHARE_DIR" \
+    || fail "mount 9p share for $SHARE_DIR (writable)"
 
 chroot "$R" /bin/sh /run/vcan-vm/setup.sh > /ctl/setup.log 2>&1 \
     || fail "setting up vcan0 inside the chroot: $(tail -n 3 /ctl/setup.log | tr '\n' ' ')"
