@@ -180,7 +180,15 @@ def test_realtime_run_on_vcan0(realtime: Session, figures) -> None:
     assert rec["unaccounted_frames"] == 0, rec
     assert timing["counter_breaks"] == 0 and timing["invalid_frames"] == 0, timing
     assert timing["ticks"] > 0.5 * 384, timing
-    assert realtime.summary["pressure_checks"]["pass"], realtime.summary["pressure_checks"]
+    checks = realtime.summary["pressure_checks"]
+    if EMULATED:
+        # The delay and lag are identified on the frames' wall-clock stamps, which a plant running
+        # slower than real time stretches; every other pressure check still holds in the guest.
+        for name in ("requests_in_range", "build_rate", "release_rate", "no_pressure_while_inactive",
+                     "release_at_end"):  # fmt: skip
+            assert checks[name]["failed"] == 0, (name, checks)
+    else:
+        assert checks["pass"], checks
     if not EMULATED:
         assert_healthy_run(realtime)
         assert timing["missed_deadlines"] <= 0.05 * timing["ticks"]
