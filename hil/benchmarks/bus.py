@@ -1,15 +1,24 @@
 """Realtime closed loop over udp on this machine: missed deadlines, latency and period jitter.
 
-Plant and ECU (passive law: this measures the transport and the schedule, not
-a solver) run as OS processes in realtime mode; the harness records every frame
+Plant and ECU (the product's ECU: the generated C explicit law through ctypes,
+evaluated every tick) run as OS processes in realtime mode; the harness records every frame
 and the deadline checks of :mod:`hil.checks` produce the figures. Targets:
 0 missed deadlines, latency p99 <= 2 ms, period jitter p99 <= 1 ms over
 >= 10,000 ticks (200 s); ``--quick`` runs 500 ticks.
+
+On a virtual machine the hypervisor can deschedule the guest's CPUs: the
+guest then loses time that no scheduling policy inside it can win back
+(``cyclictest`` on the 2-vCPU CI machine, idle otherwise, measured wake-up
+latencies up to 51 ms in 120 s). ``bus_udp_realtime_host_steal_ms`` is the
+CPU time the host took from this guest during the measurement (the ``steal``
+column of ``/proc/stat``, summed over CPUs), so a missed deadline can be told
+apart from a slow ECU: a realtime result is only meaningful with it near 0.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 from pathlib import Path
 
@@ -30,15 +39,26 @@ class _Coast:
         return math.radians(20.0) * np.sin(2 * np.pi * 0.5 * np.asarray(t, dtype=float))
 
 
-def run(quick: bool) -> dict[str, float | int]:
+def host_steal_ms() -> float | None:
+    """CPU time stolen from this guest by its hypervisor since boot, all CPUs (None: not Linux)."""
+    try:
+        fields = Path("/proc/stat").read_text(encoding="ascii").split("\n", 1)[0].split()
+        return int(fields[8]) * 1e3 / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def run(quick: bool) -> dict[str, float | int | None]:
     ticks = 500 if quick else 10_000
     chunk_s = 10.0 if quick else 50.0  # several runs: each is one HIL_Run segment of the log
     n_runs = max(1, math.ceil(ticks * 0.02 / chunk_s))
     with tempfile.TemporaryDirectory(prefix="brakehil-bench-") as tmp:
-        loop = BusLoop("passive", bus="udp", mode="realtime", record_dir=Path(tmp))
+        loop = BusLoop("explicit", bus="udp", mode="realtime", record_dir=Path(tmp))
+        steal0 = host_steal_ms()
         with loop:
             for _ in range(n_runs):
                 loop.run(_Coast(ticks * 0.02 / n_runs), v0_mps=80.0 / 3.6)
+        steal1 = host_steal_ms()
         s = loop.summary()
     t = s["timing"]
     ecu_lateness = max(r.ecu["max_lateness_ms"] for r in loop.runs)
@@ -51,4 +71,5 @@ def run(quick: bool) -> dict[str, float | int]:
         "bus_udp_realtime_lost_frames": s["recording"]["lost_frames"],
         "bus_udp_realtime_ecu_max_lateness_ms": ecu_lateness,
         "bus_udp_realtime_degraded_ticks": s["ecu"]["degraded_ticks"],
+        "bus_udp_realtime_host_steal_ms": None if steal0 is None or steal1 is None else steal1 - steal0,
     }
