@@ -1,26 +1,16 @@
 """C export of the explicit law: ``firmware_c/generated/enmpc_law_data.{c,h}`` from a law artifact.
 
-The generated files are a pure function of the artifact and the storage type
+The generated files are a pure function of the artifact and the layer 2 search mode
 (no dates, no absolute paths), so they are committed and a test checks that they
 are up to date. The evaluator in ``firmware_c/src`` only ever indexes these
 tables within the bounds written here, so the artifact is checked structurally
 before anything is emitted: a malformed tree or an index out of range is refused
 with a message naming the key, never turned into C that could read out of bounds.
 
-Layout (all tables ``const``; indices in the smallest integer type that fits):
-
-- tree: ``axis`` (-1 = leaf), ``split`` (storage type), ``left``/``right``/``leaf``;
-- partitions: ``part_region_start[P + 1]`` into the region arrays;
-- regions: ``region_row_start[R + 1]`` into ``row_ref``, ``region_law[R]``;
-- half-planes, deduplicated: ``hp[H][5]`` (a, b; one cache line per row); a region's row is the
-  reference ``(h << 1) | negate``, so a face two neighbouring regions share with
-  opposite orientation is stored once (only bit-identical rows are merged);
-- affine laws, deduplicated: ``law_rows[L][4]`` index the output rows ``urow[K][5]``
-  (f, g with u_i = f.x + g), themselves deduplicated across laws;
-- layer 2 search trees (``--search auto``, per partition where the worst case beats the
-  sequential search): ``part_bst_root[P]`` (-1: sequential), nodes ``bst_hp`` / ``bst_left`` /
-  ``bst_right`` (child < 0 is ``~leaf``), leaves ``bst_leaf_start`` into ``bst_cand`` (see
-  :class:`_Bst`).
+The tables are those of :mod:`ecu.explicit.packed` (16-bit, in partition-normalised
+coordinates; read its docstring), written as ``const`` C arrays named ``enmpc_<table>``, each
+integer table in the smallest type that holds it. ``--search tree`` adds the layer 2 search
+trees (a lower worst case at many times the memory); the default is the sequential search.
 
 Worst-case operation count: the k-d tree descent visits at most ``depth_max`` nodes
 (one comparison each); in a partition searched sequentially at most the sum of its
@@ -34,14 +24,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ecu.explicit import artifact
+from ecu.explicit import artifact, packed
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_LAW = Path(__file__).resolve().parent / "explicit" / "law.json"
@@ -50,13 +39,10 @@ REGENERATE = "brakehil codegen  (or: python -m ecu.codegen)"
 N_PARAMS = 4
 N_OUTPUTS = 4
 CONTROLLER_KEYS = artifact.CONTROLLER_KEYS  # the artifact format owns the list
-STORAGE_BYTES = {"float": 4, "double": 8}
-# Layer 2 per partition: "auto" builds a search tree where its worst case beats the sequential
-# search; "sequential" never does.
-SEARCH_MODES = ("auto", "sequential")
+SEARCH_MODES = packed.SEARCH_MODES
 FLOPS_PER_NODE = 1  # one comparison
 FLOPS_PER_ROW = 8  # 4 multiplies, 3 adds, 1 comparison
-FLOPS_LAW = 36  # 4 x (4 multiplies + 4 adds) + 4 saturation comparisons
+FLOPS_LAW = 44  # 4 x (4 multiplies + 4 adds) + 4 saturation comparisons + xi (4 + 4)
 
 
 class CodegenError(ValueError):
@@ -91,13 +77,13 @@ class GeneratedLaw:
     n_halfplanes: int
     n_row_refs: int
     n_laws: int
-    table_bytes: int  # as stored, for the chosen storage type
-    storage: str
+    table_bytes: int  # as stored
+    search: str
 
     def to_json(self) -> dict[str, object]:
         return {
             "law_hash": self.law_hash,
-            "storage": self.storage,
+            "search": self.search,
             "nodes": self.n_nodes,
             "partitions": self.n_partitions,
             "regions": self.n_regions,
@@ -219,23 +205,6 @@ def _check_law(c: _Checker, law: dict) -> None:
 # --------------------------------------------------------------------------- C emission
 
 
-def _int_type(values: list[int]) -> str:
-    lo, hi = min(values, default=0), max(values, default=0)
-    if lo < 0:
-        for bits in (8, 16, 32):
-            if -(2 ** (bits - 1)) <= lo and hi < 2 ** (bits - 1):
-                return f"int{bits}_t"
-    else:
-        for bits in (8, 16, 32):
-            if hi < 2**bits:
-                return f"uint{bits}_t"
-    raise CodegenError(f"index {hi} does not fit 32 bits")
-
-
-def _int_size(ctype: str) -> int:
-    return int(re.sub(r"\D", "", ctype)) // 8
-
-
 def _lit(x: float) -> str:
     """C literal of a double that round-trips (Python's repr is the shortest exact form)."""
     text = repr(float(x))
@@ -263,141 +232,17 @@ def u_tolerance(law: dict) -> float:
     return 0.01 * max(hi - lo for lo, hi in zip(law["u_lo"], law["u_hi"], strict=True))
 
 
-BST_DEPTH_LIMIT = 24  # a partition's search tree is never deeper (fixed loop bound in the C)
-BST_TOL = 1e-9  # a region is on a side of a hyperplane if it extends beyond it by more than this
-
-
-def _region_vertices(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
-    """Vertices of {x in [lo, hi] : a x <= b}, or None if it has no interior (or qhull fails).
-
-    Computed in the unit box (x = lo + (hi - lo) s) so that the speed axis, ~100 times wider
-    than the others, does not skew the Chebyshev centre or qhull's tolerances.
-    """
-    from scipy.optimize import linprog
-    from scipy.spatial import HalfspaceIntersection, QhullError
-
-    w = hi - lo
-    eye = np.eye(N_PARAMS)
-    h_mat = np.vstack([a * w, eye, -eye]) if len(b) else np.vstack([eye, -eye])
-    h_vec = (
-        np.concatenate([b - a @ lo, np.ones(N_PARAMS), np.zeros(N_PARAMS)])
-        if len(b)
-        else np.concatenate([np.ones(N_PARAMS), np.zeros(N_PARAMS)])
-    )
-    norm = np.linalg.norm(h_mat, axis=1)
-    keep = norm > 0.0
-    h_mat, h_vec = h_mat[keep] / norm[keep, None], h_vec[keep] / norm[keep]
-    cheb = linprog(
-        np.r_[np.zeros(N_PARAMS), -1.0],
-        A_ub=np.hstack([h_mat, np.ones((len(h_vec), 1))]),
-        b_ub=h_vec,
-        bounds=[(None, None)] * N_PARAMS + [(0.0, None)],
-        method="highs",
-    )
-    if cheb.status != 0 or cheb.x[-1] < 1e-9:
-        return None
-    try:
-        hs = HalfspaceIntersection(np.hstack([h_mat, -h_vec[:, None]]), cheb.x[:N_PARAMS])
-    except (QhullError, ValueError):
-        return None
-    return lo + w * hs.intersections
-
-
-@dataclass(frozen=True)
-class _Bst:
-    """Binary search tree over one partition's hyperplanes (Tondel, Johansen and Bemporad 2003).
-
-    A node tests one stored half-plane (a x <= b: left); a leaf lists the candidate regions, in
-    stored order, that the C then checks row by row. A region goes to each side of a node's
-    hyperplane into which it extends (by more than BST_TOL, judged by its vertices; a region
-    whose vertices cannot be computed, or that lies in the hyperplane, goes to both). Because the
-    regions tile the partition, the leaf that x reaches always holds a region that contains x.
-    Off the regions' shared faces that region is unique, so the answer equals the sequential
-    search's (and the Python reference's); ON a shared face (a set of measure zero) the tree may
-    return the neighbouring region, which contains x as well and whose law agrees there up to the
-    synthesis's continuity of the local mp-QP solution.
-    """
-
-    hp_ref: list[int]  # per node: (half-plane << 1)
-    left: list[int]  # per node: child node (local index) or ~leaf
-    right: list[int]
-    leaves: list[list[int]]  # per leaf: local region indices, ascending
-    worst: int  # half-planes evaluated in the worst case (node tests + candidate rows)
-    depth: int  # node tests on the longest path
-
-
-def _build_bst(
-    region_ab: list[tuple[np.ndarray, np.ndarray]],
-    region_refs: list[list[int]],
-    hp_rows: list[tuple[float, ...]],
-    lo: np.ndarray,
-    hi: np.ndarray,
-) -> _Bst | None:
-    """The search tree for one partition, or None when it would not beat the sequential search."""
-    n = len(region_ab)
-    seq_worst = sum(len(r) for r in region_refs)
-    if n < 3:
-        return None
-    hps = sorted({ref >> 1 for refs in region_refs for ref in refs})
-    if not hps:
-        return None
-    planes = np.array([hp_rows[h] for h in hps])  # (H, 5): a, b
-    lo_side = np.ones((len(hps), n), dtype=bool)  # region r reaches a x <= b
-    hi_side = np.ones((len(hps), n), dtype=bool)  # region r reaches a x >= b
-    for r, (a, b) in enumerate(region_ab):
-        verts = _region_vertices(a, b, lo, hi)
-        if verts is None:
-            continue
-        vals = verts @ planes[:, :N_PARAMS].T - planes[:, N_PARAMS]  # (V, H)
-        below, above = vals.min(axis=0) < -BST_TOL, vals.max(axis=0) > BST_TOL
-        flat = ~below & ~above
-        lo_side[:, r] = below | flat
-        hi_side[:, r] = above | flat
-    rows = np.array([len(r) for r in region_refs])
-    hp_ref, left, right, leaves = [], [], [], []
-    worst = depth_max = 0
-    stack = [(np.arange(n), 0, -1, 0)]  # candidates, depth, parent node, side (0 left, 1 right)
-    while stack:
-        cand, depth, parent, side = stack.pop()
-        best = None
-        if len(cand) > 1 and depth < BST_DEPTH_LIMIT:
-            nl = lo_side[:, cand].sum(axis=1)
-            nr = hi_side[:, cand].sum(axis=1)
-            score = np.maximum(nl, nr) * (4 * n) + (nl + nr)
-            k = int(np.argmin(score))
-            if max(nl[k], nr[k]) < len(cand):
-                best = k
-        if best is None:
-            ref = ~len(leaves)
-            leaves.append(sorted(int(r) for r in cand))
-            worst = max(worst, depth + int(rows[cand].sum()))
-            depth_max = max(depth_max, depth)
-        else:
-            ref = len(hp_ref)
-            hp_ref.append(hps[best] << 1)
-            left.append(0)
-            right.append(0)
-            stack.append((cand[hi_side[best, cand]], depth + 1, ref, 1))
-            stack.append((cand[lo_side[best, cand]], depth + 1, ref, 0))
-        if parent >= 0:
-            (left if side == 0 else right)[parent] = ref
-    if worst >= seq_worst:
-        return None
-    return _Bst(hp_ref, left, right, leaves, worst, depth_max)
-
-
 def generate(
-    law: artifact.Law | dict, *, source: str = "law.json", storage: str = "double", search: str = "auto"
+    law: artifact.Law | dict, *, source: str = "law.json", search: str = "sequential"
 ) -> GeneratedLaw:
     """Build the C tables for ``law`` (a validated :class:`artifact.Law`, or its mapping).
 
     The structural checks below repeat what the C relies on, so that no artifact, however it was
     made, can become tables the evaluator would index out of bounds. Raises CodegenError.
     """
+    law_obj = law if isinstance(law, artifact.Law) else None
     if isinstance(law, artifact.Law):
         law = law_mapping(law)
-    if storage not in STORAGE_BYTES:
-        raise CodegenError(f"storage must be one of {sorted(STORAGE_BYTES)}, got {storage!r}")
     if search not in SEARCH_MODES:
         raise CodegenError(f"search must be one of {list(SEARCH_MODES)}, got {search!r}")
     c = _Checker(source)
@@ -435,7 +280,7 @@ def generate(
     partitions = c.get(law, "partitions", "")
     if not isinstance(partitions, list) or not partitions:
         raise c.fail("partitions", "expected a non-empty list")
-    tree, depth_max = _check_tree(c, c.get(law, "tree", ""), len(partitions))
+    _, depth_max = _check_tree(c, c.get(law, "tree", ""), len(partitions))
 
     ctrl = c.get(law, "controller", "")
     if not isinstance(ctrl, dict) or set(ctrl) != set(CONTROLLER_KEYS):
@@ -447,33 +292,13 @@ def generate(
         )
     ctrl_values = {k: c.floats([ctrl[k]], 1, f"controller.{k}")[0] for k in CONTROLLER_KEYS}
 
-    # Deduplicate half-planes (up to orientation) and laws: exact matches only.
-    hp_index: dict[tuple[float, ...], int] = {}
-    hp_rows: list[tuple[float, ...]] = []
-    law_index: dict[tuple[float, ...], int] = {}
-    law_rows: list[tuple[float, ...]] = []
-    part_region_start = [0]
-    region_row_start = [0]
-    row_refs: list[int] = []
-    region_law: list[int] = []
-    rows_worst = rows_per_region_max = regions_per_partition_max = 0
-    part_seq_rows: list[int] = []
-    part_ab: list[list[tuple[np.ndarray, np.ndarray]]] = []
-    part_refs: list[list[list[int]]] = []
-    part_box: list[tuple[np.ndarray, np.ndarray]] = []
+    # Per region: the rows and laws the packing reads (checked here, with the key, for a mapping).
     for p, part in enumerate(partitions):
         regions = c.get(part, "regions", f"partitions[{p}].")
         if not isinstance(regions, list) or not regions:
             raise c.fail(f"partitions[{p}].regions", "expected a non-empty list")
-        part_box.append(
-            (
-                np.array(c.floats(c.get(part, "lo", f"partitions[{p}]."), N_PARAMS, f"partitions[{p}].lo")),
-                np.array(c.floats(c.get(part, "hi", f"partitions[{p}]."), N_PARAMS, f"partitions[{p}].hi")),
-            )
-        )
-        part_ab.append([])
-        part_refs.append([])
-        part_rows = 0
+        for key in ("lo", "hi"):
+            c.floats(c.get(part, key, f"partitions[{p}]."), N_PARAMS, f"partitions[{p}].{key}")
         for r, reg in enumerate(regions):
             key = f"partitions[{p}].regions[{r}]"
             a = c.get(reg, "A", f"{key}.")
@@ -481,146 +306,43 @@ def generate(
             if not isinstance(a, list) or len(a) != len(b):
                 raise c.fail(f"{key}.A", "expected one row of 4 numbers per entry of b")
             for k, row in enumerate(a):
-                coeffs = (*tuple(c.floats(row, N_PARAMS, f"{key}.A[{k}]")), b[k])
-                neg = tuple(-v for v in coeffs)
-                if coeffs in hp_index:
-                    row_refs.append(hp_index[coeffs] << 1)
-                elif neg in hp_index:
-                    row_refs.append((hp_index[neg] << 1) | 1)
-                else:
-                    hp_index[coeffs] = len(hp_rows)
-                    hp_rows.append(coeffs)
-                    row_refs.append(hp_index[coeffs] << 1)
+                c.floats(row, N_PARAMS, f"{key}.A[{k}]")
             f = c.get(reg, "F", f"{key}.")
             if not isinstance(f, list) or len(f) != N_OUTPUTS:
                 raise c.fail(f"{key}.F", "expected 4 rows of 4 numbers")
-            flat = [v for i, row in enumerate(f) for v in c.floats(row, N_PARAMS, f"{key}.F[{i}]")]
-            lkey = tuple(flat + c.floats(c.get(reg, "g", f"{key}."), N_OUTPUTS, f"{key}.g"))
-            if lkey not in law_index:
-                law_index[lkey] = len(law_rows)
-                law_rows.append(lkey)
-            region_law.append(law_index[lkey])
-            part_ab[-1].append((np.array(a, dtype=float).reshape(len(b), N_PARAMS), np.array(b, dtype=float)))
-            part_refs[-1].append(row_refs[region_row_start[-1] :])
-            region_row_start.append(len(row_refs))
-            part_rows += len(a)
-            rows_per_region_max = max(rows_per_region_max, len(a))
-        part_region_start.append(len(region_law))
-        part_seq_rows.append(part_rows)
-        regions_per_partition_max = max(regions_per_partition_max, len(regions))
-
-    # Layer 2 search trees, concatenated; child >= 0: node, child < 0: ~leaf (global indices).
-    part_bst_root: list[int] = []
-    bst_hp: list[int] = []
-    bst_left: list[int] = []
-    bst_right: list[int] = []
-    bst_leaf_start = [0]
-    bst_cand: list[int] = []
-    bst_depth = bst_cands_max = 0
-    for p in range(len(partitions)):
-        bst = None
-        if search == "auto":
-            bst = _build_bst(part_ab[p], part_refs[p], hp_rows, *part_box[p])
-        if bst is None:
-            part_bst_root.append(-1)
-            rows_worst = max(rows_worst, part_seq_rows[p])
-            continue
-        node0, leaf0 = len(bst_hp), len(bst_leaf_start) - 1
-        part_bst_root.append(node0)
-
-        def glob(ref: int, node0: int = node0, leaf0: int = leaf0) -> int:
-            return ref + node0 if ref >= 0 else ~(~ref + leaf0)
-
-        bst_hp.extend(bst.hp_ref)
-        bst_left.extend(glob(v) for v in bst.left)
-        bst_right.extend(glob(v) for v in bst.right)
-        for leaf in bst.leaves:
-            bst_cand.extend(part_region_start[p] + r for r in leaf)
-            bst_leaf_start.append(len(bst_cand))
-            bst_cands_max = max(bst_cands_max, len(leaf))
-        bst_depth = max(bst_depth, bst.depth)
-        rows_worst = max(rows_worst, bst.worst)
-
+            for i, row in enumerate(f):
+                c.floats(row, N_PARAMS, f"{key}.F[{i}]")
+            c.floats(c.get(reg, "g", f"{key}."), N_OUTPUTS, f"{key}.g")
+    if law_obj is None:
+        try:
+            law_obj = artifact.from_mapping(law, source)
+        except artifact.LawError as exc:
+            raise CodegenError(str(exc)) from None
+    pk = packed.pack(law_obj, search=search)
+    o = pk.ops
     ops = OperationCount(
         depth_max=depth_max,
-        rows_worst=rows_worst,
-        rows_per_region_max=rows_per_region_max,
-        regions_per_partition_max=regions_per_partition_max,
-        flops_worst=depth_max * FLOPS_PER_NODE + rows_worst * FLOPS_PER_ROW + FLOPS_LAW,
+        rows_worst=o.rows_worst,
+        rows_per_region_max=o.rows_per_region_max,
+        regions_per_partition_max=o.regions_per_partition_max,
+        flops_worst=depth_max * FLOPS_PER_NODE + o.rows_worst * FLOPS_PER_ROW + FLOPS_LAW,
     )
-    n_nodes, n_part, n_reg = len(tree["axis"]), len(partitions), len(region_law)
-    n_hp, n_laws = len(hp_rows), len(law_rows)
-    # Output rows (f_i, g_i) deduplicated across laws: a wheel that does not brake (u_i = 0) or
-    # brakes fully (u_i = u_lo) has the same row in many regions.
-    urow_index: dict[tuple[float, ...], int] = {}
-    urows: list[tuple[float, ...]] = []
-    law_row_idx: list[list[int]] = []
-    for lw in law_rows:
-        idx = []
-        for i in range(N_OUTPUTS):
-            row = (*lw[i * N_PARAMS : (i + 1) * N_PARAMS], lw[N_PARAMS * N_OUTPUTS + i])
-            if row not in urow_index:
-                urow_index[row] = len(urows)
-                urows.append(row)
-            idx.append(urow_index[row])
-        law_row_idx.append(idx)
-    # Guard the C's bounds: at least one entry per table (C forbids empty arrays).
-    hp_rows = hp_rows or [(0.0,) * (N_PARAMS + 1)]
-    row_refs_c = row_refs or [0]
-    n_bst_nodes, n_bst_leaves, n_trees = (
-        len(bst_hp),
-        len(bst_leaf_start) - 1,
-        sum(r >= 0 for r in part_bst_root),
-    )
-    bst_hp_c, bst_left_c, bst_right_c = bst_hp or [0], bst_left or [-1], bst_right or [-1]
-    bst_cand_c = bst_cand or [0]
-
-    types = {
-        "axis": _int_type(tree["axis"]),
-        "child": _int_type(tree["left"] + tree["right"]),
-        "leaf": _int_type(tree["leaf"]),
-        "region": _int_type(part_region_start),
-        "row": _int_type(region_row_start),
-        "ref": _int_type(row_refs_c),
-        "law": _int_type(region_law),
-        "urow": _int_type([k for idx in law_row_idx for k in idx]),
-        "bst_root": _int_type(part_bst_root),
-        "bst_child": _int_type(bst_left_c + bst_right_c),
-        "bst_hp": _int_type(bst_hp_c),
-        "bst_leaf": _int_type(bst_leaf_start),
-        "bst_cand": _int_type(bst_cand_c),
-    }
-    s = STORAGE_BYTES[storage]
-    table_bytes = (
-        n_nodes * (_int_size(types["axis"]) + s + 2 * _int_size(types["child"]) + _int_size(types["leaf"]))
-        + len(part_region_start) * _int_size(types["region"])
-        + len(region_row_start) * _int_size(types["row"])
-        + len(row_refs_c) * _int_size(types["ref"])
-        + n_reg * _int_size(types["law"])
-        + len(hp_rows) * (N_PARAMS + 1) * s
-        + n_laws * N_OUTPUTS * _int_size(types["urow"])
-        + len(urows) * (N_PARAMS + 1) * s
-        + 4 * N_PARAMS * 8
-        + 2 * N_OUTPUTS * 8
-        + N_OUTPUTS  # box, half-box, u limits, swap
-        + len(part_bst_root) * _int_size(types["bst_root"])
-        + len(bst_hp_c) * (_int_size(types["bst_hp"]) + 2 * _int_size(types["bst_child"]))
-        + len(bst_leaf_start) * _int_size(types["bst_leaf"])
-        + len(bst_cand_c) * _int_size(types["bst_cand"])
-    )
+    n_nodes, n_part, n_reg = len(pk.tree_axis), len(pk.part_c), len(pk.region_law)
+    n_trees = int(np.sum(pk.part_tree_root >= 0))
+    n_leaves = len(pk.leaf_start) - 1
 
     stats_comment = (
-        f" *   nodes {n_nodes}, partitions {n_part}, regions {n_reg}, half-planes {n_hp} distinct\n"
-        f" *   ({len(row_refs)} row references), affine laws {n_laws} distinct "
-        f"({len(urows)} distinct output rows)\n"
-        f" *   layer 2: search tree in {n_trees} partitions ({n_bst_nodes} nodes, {n_bst_leaves} leaves), "
-        f"sequential in {n_part - n_trees}\n"
+        f" *   nodes {n_nodes}, partitions {n_part}, regions {n_reg}, faces {len(pk.face)} distinct\n"
+        f" *   ({len(pk.row_ref)} row references), affine laws {len(pk.law_rows)} distinct "
+        f"({len(pk.urow)} distinct output rows)\n"
+        f" *   layer 2: search tree in {n_trees} partitions ({len(pk.tree_face) if n_trees else 0} nodes, "
+        f"{n_leaves} leaves), sequential in {n_part - n_trees}\n"
         f" * Worst-case operation count of one evaluation:\n"
         f" *   tree nodes visited     <= {ops.depth_max}\n"
         f" *   half-planes evaluated  <= {ops.rows_worst} "
         f"(<= {ops.rows_per_region_max} per region, <= {ops.regions_per_partition_max} regions)\n"
         f" *   floating-point ops     <= {ops.flops_worst}\n"
-        f" * Table bytes as stored ({storage} storage): {table_bytes}\n"
+        f" * Table bytes as stored (16-bit faces and laws): {pk.table_bytes}\n"
     )
     banner = (
         "/*\n"
@@ -633,24 +355,16 @@ def generate(
     h.append(
         f'/** Hash of the law artifact these tables come from. */\n#define ENMPC_LAW_HASH "{law_hash}"\n\n'
     )
-    h.append(
-        "/* Storage type of the tables (the evaluator computes in double). Override with\n"
-        " * -DENMPC_STORAGE_FLOAT or -DENMPC_STORAGE_DOUBLE. */\n"
-        "#if !defined(ENMPC_STORAGE_FLOAT) && !defined(ENMPC_STORAGE_DOUBLE)\n"
-        f"#define ENMPC_STORAGE_{storage.upper()}\n#endif\n"
-        "#if defined(ENMPC_STORAGE_FLOAT)\ntypedef float enmpc_store_t;\n#else\n"
-        "typedef double enmpc_store_t;\n#endif\n\n"
-    )
     defines = [
         ("N_PARAMS", f"{N_PARAMS}u"),
         ("N_OUTPUTS", f"{N_OUTPUTS}u"),
         ("N_NODES", f"{n_nodes}u"),
         ("N_PARTITIONS", f"{n_part}u"),
         ("N_REGIONS", f"{n_reg}u"),
-        ("N_HALFPLANES", f"{len(hp_rows)}u"),
-        ("N_ROW_REFS", f"{len(row_refs_c)}u"),
-        ("N_LAWS", f"{n_laws}u"),
-        ("N_UROWS", f"{len(urows)}u"),
+        ("N_FACES", f"{len(pk.face)}u"),
+        ("N_ROW_REFS", f"{len(pk.row_ref)}u"),
+        ("N_LAWS", f"{len(pk.law_rows)}u"),
+        ("N_UROWS", f"{len(pk.urow)}u"),
         ("DEPTH_MAX", f"{ops.depth_max}u"),
         ("ROWS_WORST", f"{ops.rows_worst}u"),
         ("ROWS_PER_REGION_MAX", f"{ops.rows_per_region_max}u"),
@@ -659,164 +373,66 @@ def generate(
         ("SYM_AXIS", f"{sym_axis}"),
         ("SYM_NEGATE_MASK", f"0x{negate_mask:02X}u"),
         ("U_TOL_N", _lit(u_tolerance(law))),
-        ("N_BST_NODES", f"{len(bst_hp_c)}u"),
-        ("N_BST_LEAVES", f"{len(bst_leaf_start) - 1}u"),
-        ("N_BST_CANDS", f"{len(bst_cand_c)}u"),
-        ("BST_DEPTH_MAX", f"{bst_depth + 1}u"),
-        ("BST_CANDS_MAX", f"{max(bst_cands_max, 1)}u"),
+        ("FACE_TOL", _lit(packed.FACE_TOL)),
+        ("N_TREE_NODES", f"{len(pk.tree_face)}u"),
+        ("N_LEAVES", f"{n_leaves}u"),
+        ("N_LEAF_CANDS", f"{len(pk.leaf_cand)}u"),
+        ("SEARCH_DEPTH_MAX", f"{max(pk.search_depth, 1)}u"),
+        ("LEAF_CANDS_MAX", f"{max(pk.ops.candidates_max, 1)}u"),
     ]
     h.append("/* Sizes and worst-case operation counts. */\n")
     h.extend(f"#define ENMPC_{name} ({value})\n" for name, value in defines)
     h.append('\n/* Controller constants (from the artifact\'s "controller" block, SI). */\n')
     h.extend(f"#define ENMPC_CTRL_{_ident(k)} ({_lit(ctrl_values[k])})\n" for k in CONTROLLER_KEYS)
     h.append("\n")
+    t = pk.tables()
     decls = [
-        (types["axis"], "enmpc_tree_axis", "[ENMPC_N_NODES]", "split axis per node, -1 for a leaf"),
-        ("enmpc_store_t", "enmpc_tree_split", "[ENMPC_N_NODES]", "go left if x[axis] <= split"),
-        (types["child"], "enmpc_tree_left", "[ENMPC_N_NODES]", "left child, -1 for a leaf"),
-        (types["child"], "enmpc_tree_right", "[ENMPC_N_NODES]", "right child, -1 for a leaf"),
-        (types["leaf"], "enmpc_tree_leaf", "[ENMPC_N_NODES]", "partition of a leaf, -1 for inner nodes"),
-        (types["region"], "enmpc_part_region_start", "[ENMPC_N_PARTITIONS + 1u]", "first region"),
-        (types["row"], "enmpc_region_row_start", "[ENMPC_N_REGIONS + 1u]", "first row reference"),
-        (types["ref"], "enmpc_row_ref", "[ENMPC_N_ROW_REFS]", "(half-plane << 1) | negate"),
-        (types["law"], "enmpc_region_law", "[ENMPC_N_REGIONS]", "affine law of each region"),
-        (
-            "enmpc_store_t",
-            "enmpc_hp",
-            "[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS + 1u]",
-            "half-planes a.x <= b: a, b",
-        ),
-        (types["urow"], "enmpc_law_rows", "[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]", "output rows of each law"),
-        (
-            "enmpc_store_t",
-            "enmpc_urow",
-            "[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]",
-            "output rows u_i = f.x + g: f, g",
-        ),
-        ("double", "enmpc_box_lo", "[ENMPC_N_PARAMS]", "full parameter box"),
-        ("double", "enmpc_box_hi", "[ENMPC_N_PARAMS]", "full parameter box"),
-        ("double", "enmpc_half_lo", "[ENMPC_N_PARAMS]", "explored half of the box"),
-        ("double", "enmpc_half_hi", "[ENMPC_N_PARAMS]", "explored half of the box"),
-        ("double", "enmpc_u_lo", "[ENMPC_N_OUTPUTS]", "physical control limits (N)"),
-        ("double", "enmpc_u_hi", "[ENMPC_N_OUTPUTS]", "physical control limits (N)"),
-        ("uint8_t", "enmpc_sym_swap", "[ENMPC_N_OUTPUTS]", "u = u'[swap] in the mirrored half"),
-        (
-            types["bst_root"],
-            "enmpc_part_bst_root",
-            "[ENMPC_N_PARTITIONS]",
-            "search tree root, -1: sequential",
-        ),
-        (types["bst_hp"], "enmpc_bst_hp", "[ENMPC_N_BST_NODES]", "tested half-plane: a.x <= b goes left"),
-        (types["bst_child"], "enmpc_bst_left", "[ENMPC_N_BST_NODES]", "child node, or ~leaf if < 0"),
-        (types["bst_child"], "enmpc_bst_right", "[ENMPC_N_BST_NODES]", "child node, or ~leaf if < 0"),
-        (types["bst_leaf"], "enmpc_bst_leaf_start", "[ENMPC_N_BST_LEAVES + 1u]", "first candidate of a leaf"),
-        (types["bst_cand"], "enmpc_bst_cand", "[ENMPC_N_BST_CANDS]", "candidate regions (global index)"),
-        ("uint32_t", "enmpc_table_bytes", "", "bytes of all tables above, as compiled"),
+        ("tree_axis", "[ENMPC_N_NODES]", "split axis per node, -1 for a leaf"),
+        ("tree_split", "[ENMPC_N_NODES]", "go left if x[axis] <= split"),
+        ("tree_left", "[ENMPC_N_NODES]", "left child, -1 for a leaf"),
+        ("tree_right", "[ENMPC_N_NODES]", "right child, -1 for a leaf"),
+        ("tree_leaf", "[ENMPC_N_NODES]", "partition of a leaf, -1 for inner nodes"),
+        ("part_c", "[ENMPC_N_PARTITIONS][ENMPC_N_PARAMS]", "partition box centre"),
+        ("part_s", "[ENMPC_N_PARTITIONS][ENMPC_N_PARAMS]", "1 / half-width: xi = (x - c) * s"),
+        ("part_region_start", "[ENMPC_N_PARTITIONS + 1u]", "first region of each partition"),
+        ("region_row_start", "[ENMPC_N_REGIONS + 1u]", "first row reference of each region"),
+        ("row_ref", "[ENMPC_N_ROW_REFS]", "(face << 1) | negate"),
+        ("region_law", "[ENMPC_N_REGIONS]", "affine law of each region"),
+        ("face", "[ENMPC_N_FACES][ENMPC_N_PARAMS + 1u]", "faces sum A_i xi_i <= 4 B: A, B"),
+        ("law_rows", "[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]", "output rows of each law"),
+        ("urow", "[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]", "output rows u = (q . xi + q_g) 2^e: q, q_g"),
+        ("urow_exp", "[ENMPC_N_UROWS]", "exponent e of each output row"),
+        ("part_tree_root", "[ENMPC_N_PARTITIONS]", "search tree root, -1: sequential"),
+        ("tree_face", "[ENMPC_N_TREE_NODES]", "face tested: sum A_i xi_i <= 4 B goes to lo"),
+        ("tree_lo", "[ENMPC_N_TREE_NODES]", "child node, or ~leaf if < 0"),
+        ("tree_hi", "[ENMPC_N_TREE_NODES]", "child node, or ~leaf if < 0"),
+        ("leaf_start", "[ENMPC_N_LEAVES + 1u]", "first candidate of each leaf"),
+        ("leaf_cand", "[ENMPC_N_LEAF_CANDS]", "candidate regions (index in the partition)"),
+    ]
+    fixed = [
+        ("double", "box_lo", "[ENMPC_N_PARAMS]", "full parameter box", pk.box_lo),
+        ("double", "box_hi", "[ENMPC_N_PARAMS]", "full parameter box", pk.box_hi),
+        ("double", "half_lo", "[ENMPC_N_PARAMS]", "explored half of the box", half_lo),
+        ("double", "half_hi", "[ENMPC_N_PARAMS]", "explored half of the box", half_hi),
+        ("double", "u_lo", "[ENMPC_N_OUTPUTS]", "physical control limits (N)", u_lo),
+        ("double", "u_hi", "[ENMPC_N_OUTPUTS]", "physical control limits (N)", u_hi),
+        ("uint8_t", "sym_swap", "[ENMPC_N_OUTPUTS]", "u = u'[swap] in the mirrored half", swap),
     ]
     h.append("/* The tables (defined in enmpc_law_data.c). */\n")
-    h.extend(f"extern const {t} {n}{d}; /**< {doc} */\n" for t, n, d, doc in decls)
+    h.extend(f"extern const {_ctype(t[n])} enmpc_{n}{d}; /**< {doc} */\n" for n, d, doc in decls)
+    h.extend(f"extern const {ct} enmpc_{n}{d}; /**< {doc} */\n" for ct, n, d, doc, _ in fixed)
+    h.append("extern const uint32_t enmpc_table_bytes; /**< bytes of all tables above, as compiled */\n")
     h.append("\n#endif /* ENMPC_LAW_DATA_H */\n")
 
-    def arr(ctype: str, name: str, dims: str, items: list[str], per_line: int) -> str:
-        return f"const {ctype} {name}{dims} = {{\n{_rows(items, per_line)}\n}};\n\n"
-
-    def nested(ctype: str, name: str, dims: str, rows: list[list[str]]) -> str:
-        body = ",\n".join("    {" + ", ".join(r) + "}" for r in rows)
-        return f"const {ctype} {name}{dims} = {{\n{body}\n}};\n\n"
-
     src = [banner, '#include "enmpc_law_data.h"\n\n']
-    src.append(arr(types["axis"], "enmpc_tree_axis", "[ENMPC_N_NODES]", [str(v) for v in tree["axis"]], 16))
-    src.append(
-        arr("enmpc_store_t", "enmpc_tree_split", "[ENMPC_N_NODES]", [_lit(v) for v in tree["split"]], 4)
-    )
-    src.append(arr(types["child"], "enmpc_tree_left", "[ENMPC_N_NODES]", [str(v) for v in tree["left"]], 16))
-    src.append(
-        arr(types["child"], "enmpc_tree_right", "[ENMPC_N_NODES]", [str(v) for v in tree["right"]], 16)
-    )
-    src.append(arr(types["leaf"], "enmpc_tree_leaf", "[ENMPC_N_NODES]", [str(v) for v in tree["leaf"]], 16))
-    src.append(
-        arr(
-            types["region"],
-            "enmpc_part_region_start",
-            "[ENMPC_N_PARTITIONS + 1u]",
-            [f"{v}u" for v in part_region_start],
-            12,
+    for n, d, _ in decls:
+        src.append(_array(_ctype(t[n]), f"enmpc_{n}", d, t[n]))
+    for ct, n, d, _, values in fixed:
+        src.append(
+            _array(ct, f"enmpc_{n}", d, np.asarray(values, dtype=float if ct == "double" else np.uint8))
         )
-    )
-    src.append(
-        arr(
-            types["row"],
-            "enmpc_region_row_start",
-            "[ENMPC_N_REGIONS + 1u]",
-            [f"{v}u" for v in region_row_start],
-            12,
-        )
-    )
-    src.append(arr(types["ref"], "enmpc_row_ref", "[ENMPC_N_ROW_REFS]", [f"{v}u" for v in row_refs_c], 12))
-    src.append(arr(types["law"], "enmpc_region_law", "[ENMPC_N_REGIONS]", [f"{v}u" for v in region_law], 12))
-    src.append(
-        nested(
-            "enmpc_store_t",
-            "enmpc_hp",
-            "[ENMPC_N_HALFPLANES][ENMPC_N_PARAMS + 1u]",
-            [[_lit(v) for v in row] for row in hp_rows],
-        )
-    )
-    src.append(
-        nested(
-            types["urow"],
-            "enmpc_law_rows",
-            "[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]",
-            [[f"{k}u" for k in idx] for idx in law_row_idx],
-        )
-    )
-    src.append(
-        nested(
-            "enmpc_store_t",
-            "enmpc_urow",
-            "[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]",
-            [[_lit(v) for v in row] for row in urows],
-        )
-    )
-    for name, values in (
-        ("enmpc_box_lo", box_lo),
-        ("enmpc_box_hi", box_hi),
-        ("enmpc_half_lo", half_lo),
-        ("enmpc_half_hi", half_hi),
-    ):
-        src.append(arr("double", name, "[ENMPC_N_PARAMS]", [_lit(v) for v in values], 4))
-    src.append(arr("double", "enmpc_u_lo", "[ENMPC_N_OUTPUTS]", [_lit(v) for v in u_lo], 4))
-    src.append(arr("double", "enmpc_u_hi", "[ENMPC_N_OUTPUTS]", [_lit(v) for v in u_hi], 4))
-    src.append(arr("uint8_t", "enmpc_sym_swap", "[ENMPC_N_OUTPUTS]", [f"{v}u" for v in swap], 4))
-    src.append(
-        arr(
-            types["bst_root"],
-            "enmpc_part_bst_root",
-            "[ENMPC_N_PARTITIONS]",
-            [str(v) for v in part_bst_root],
-            16,
-        )
-    )
-    src.append(arr(types["bst_hp"], "enmpc_bst_hp", "[ENMPC_N_BST_NODES]", [f"{v}u" for v in bst_hp_c], 12))
-    src.append(
-        arr(types["bst_child"], "enmpc_bst_left", "[ENMPC_N_BST_NODES]", [str(v) for v in bst_left_c], 12)
-    )
-    src.append(
-        arr(types["bst_child"], "enmpc_bst_right", "[ENMPC_N_BST_NODES]", [str(v) for v in bst_right_c], 12)
-    )
-    src.append(
-        arr(
-            types["bst_leaf"],
-            "enmpc_bst_leaf_start",
-            "[ENMPC_N_BST_LEAVES + 1u]",
-            [f"{v}u" for v in bst_leaf_start],
-            12,
-        )
-    )
-    src.append(
-        arr(types["bst_cand"], "enmpc_bst_cand", "[ENMPC_N_BST_CANDS]", [f"{v}u" for v in bst_cand_c], 12)
-    )
-    sizes = " +\n    ".join(f"sizeof({n})" for _, n, d, _ in decls if d)
+    names = [f"enmpc_{n}" for n, _, _ in decls] + [f"enmpc_{n}" for _, n, _, _, _ in fixed]
+    sizes = " +\n    ".join(f"sizeof({n})" for n in names)
     src.append(f"const uint32_t enmpc_table_bytes = (uint32_t)(\n    {sizes});\n")
 
     return GeneratedLaw(
@@ -827,21 +443,52 @@ def generate(
         n_nodes=n_nodes,
         n_partitions=n_part,
         n_regions=n_reg,
-        n_halfplanes=n_hp,
-        n_row_refs=len(row_refs),
-        n_laws=n_laws,
-        table_bytes=table_bytes,
-        storage=storage,
+        n_halfplanes=len(pk.face),
+        n_row_refs=len(pk.row_ref),
+        n_laws=len(pk.law_rows),
+        table_bytes=pk.table_bytes,
+        search=search,
     )
 
 
-def generate_file(law_path: Path, *, storage: str = "double", search: str = "auto") -> GeneratedLaw:
+_CTYPES = {
+    np.dtype(np.int8): "int8_t",
+    np.dtype(np.uint8): "uint8_t",
+    np.dtype(np.int16): "int16_t",
+    np.dtype(np.uint16): "uint16_t",
+    np.dtype(np.int32): "int32_t",
+    np.dtype(np.uint32): "uint32_t",
+    np.dtype(np.float32): "float",
+    np.dtype(np.float64): "double",
+}
+
+
+def _ctype(a: np.ndarray) -> str:
+    return _CTYPES[a.dtype]
+
+
+def _item(v, ctype: str) -> str:
+    if ctype in ("float", "double"):
+        return _lit(float(v)) + ("f" if ctype == "float" else "")
+    return f"{int(v)}u" if ctype.startswith("u") else str(int(v))
+
+
+def _array(ctype: str, name: str, dims: str, values: np.ndarray) -> str:
+    """One ``const`` C array; 2-D tables one row per line."""
+    if values.ndim == 2:
+        body = ",\n".join("    {" + ", ".join(_item(v, ctype) for v in row) + "}" for row in values)
+    else:
+        body = _rows([_item(v, ctype) for v in values], 12 if ctype not in ("float", "double") else 4)
+    return f"const {ctype} {name}{dims} = {{\n{body}\n}};\n\n"
+
+
+def generate_file(law_path: Path, *, search: str = "sequential") -> GeneratedLaw:
     """Load (and validate) the artifact at ``law_path`` and export it."""
     try:
         law = artifact.load(law_path)
     except artifact.LawError as exc:
         raise CodegenError(str(exc)) from None
-    return generate(law, source=_display(law_path), storage=storage, search=search)
+    return generate(law, source=_display(law_path), search=search)
 
 
 def _display(path: Path) -> str:
@@ -860,16 +507,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out", type=Path, default=DEFAULT_OUT, help="output directory (default: firmware_c/generated)"
     )
     parser.add_argument(
-        "--storage",
-        choices=sorted(STORAGE_BYTES),
-        default="double",
-        help="default storage type of the tables (default: double)",
-    )
-    parser.add_argument(
         "--search",
         choices=SEARCH_MODES,
-        default="auto",
-        help="layer 2: search trees where they beat the sequential search (auto, default) or never",
+        default="sequential",
+        help="layer 2: sequential search (default, compact) or search trees where they beat it "
+        "(a lower worst case at many times the memory)",
     )
     parser.add_argument(
         "--check", action="store_true", help="write nothing; exit 1 if the files in --out are not up to date"
@@ -879,7 +521,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate (or check) the files; print the summary with the worst-case operation count."""
-    gen = generate_file(args.law, storage=args.storage, search=args.search)
+    gen = generate_file(args.law, search=args.search)
     if args.check:
         if not gen.is_current(args.out):
             print(
@@ -896,7 +538,7 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"law {gen.law_hash}: {gen.n_partitions} partitions, {gen.n_regions} regions, "
             f"{gen.n_halfplanes} half-planes, {gen.n_laws} laws, "
-            f"{gen.table_bytes} table bytes ({gen.storage}); "
+            f"{gen.table_bytes} table bytes (search {gen.search}); "
             f"worst case {o.depth_max} nodes + {o.rows_worst} half-planes ({o.flops_worst} flops)"
         )
     return 0

@@ -15,12 +15,10 @@
 CC ?= cc
 GEN_DIR ?= generated
 BUILD_DIR ?= build
-# STORAGE=FLOAT or DOUBLE overrides the storage type the tables were generated with.
-STORAGE ?=
 
 CSTD := -std=c99
 WARN := -Wall -Wextra -Werror -pedantic -Wshadow -Wstrict-prototypes -Wmissing-prototypes
-CPPFLAGS_ALL := -Iinclude -Isrc -I$(GEN_DIR) $(if $(STORAGE),-DENMPC_STORAGE_$(STORAGE))
+CPPFLAGS_ALL := -Iinclude -Isrc -I$(GEN_DIR)
 SRCS := $(wildcard src/*.c) $(GEN_DIR)/enmpc_law_data.c
 # Only the functions marked ENMPC_API are exported from the shared libraries.
 SHARED := -fvisibility=hidden -DENMPC_SHARED
@@ -53,14 +51,14 @@ $(BUILD_DIR)/enmpc_bench: $(SRCS) $(HDRS) bench/enmpc_bench.c Makefile
 	@mkdir -p $(BUILD_DIR)
 	$(CC) $(CSTD) -O2 $(WARN) -D_POSIX_C_SOURCE=199309L $(CPPFLAGS_ALL) -o $@ $(SRCS) bench/enmpc_bench.c -lm
 
-# Float storage, double arithmetic (the evaluator computes in double everywhere).
+# The same 16-bit tables as the host library; double arithmetic (software on the M4F).
 mcu: $(SRCS) $(HDRS) mcu/main.c Makefile
 	@command -v $(ARM_CC) >/dev/null || { echo "mcu: $(ARM_CC) not found (Debian: apt-get install gcc-arm-none-eabi)"; exit 1; }
 	@mkdir -p $(MCU_DIR)
 	@for f in $(SRCS); do \
-	  $(ARM_CC) $(CSTD) $(WARN) $(ARM_FLAGS) -Iinclude -Isrc -I$(GEN_DIR) -DENMPC_STORAGE_FLOAT \
+	  $(ARM_CC) $(CSTD) $(WARN) $(ARM_FLAGS) -Iinclude -Isrc -I$(GEN_DIR) \
 	    -c $$f -o $(MCU_DIR)/$$(basename $$f .c).o || exit 1; done
-	$(ARM_CC) $(CSTD) $(WARN) $(ARM_FLAGS) -Iinclude -I$(GEN_DIR) -DENMPC_STORAGE_FLOAT \
+	$(ARM_CC) $(CSTD) $(WARN) $(ARM_FLAGS) -Iinclude -I$(GEN_DIR) \
 	  -c mcu/main.c -o $(MCU_DIR)/main.o
 	$(ARM_CC) $(ARM_FLAGS) --specs=nosys.specs -Wl,--gc-sections -o $(MCU_DIR)/enmpc_mcu.elf \
 	  $(MCU_DIR)/*.o -lm
@@ -77,10 +75,10 @@ cppcheck:
 	@mkdir -p $(BUILD_DIR)/cppcheck
 	cppcheck --quiet --std=c99 --enable=warning,style,performance,portability,unusedFunction \
 	  --error-exitcode=1 --inline-suppr --suppressions-list=cppcheck.supp \
-	  -Iinclude -Isrc -I$(GEN_DIR) -DENMPC_STORAGE_DOUBLE src $(GEN_DIR)/enmpc_law_data.c bench mcu
+	  -Iinclude -Isrc -I$(GEN_DIR) src $(GEN_DIR)/enmpc_law_data.c bench mcu
 	cppcheck --quiet --std=c99 --addon=misra --error-exitcode=1 --inline-suppr \
 	  --cppcheck-build-dir=$(BUILD_DIR)/cppcheck \
-	  --suppressions-list=cppcheck.supp -Iinclude -Isrc -I$(GEN_DIR) -DENMPC_STORAGE_DOUBLE \
+	  --suppressions-list=cppcheck.supp -Iinclude -Isrc -I$(GEN_DIR) \
 	  src $(GEN_DIR)/enmpc_law_data.c
 
 clean:

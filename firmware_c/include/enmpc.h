@@ -4,7 +4,8 @@
  *
  * The law is evaluated in three layers (seed paper, Section 4.2):
  *  1. descent of the k-d tree to the orthogonal partition that holds x_p;
- *  2. sequential search of the polyhedral critical regions of that partition
+ *  2. the polyhedral critical region of that partition that holds x_p (a
+ *     sequential search, or a binary search tree over the partition's faces)
  *     and evaluation of the region's affine law u = F x_p + g;
  *  3. feasibility check of u; on failure the previous control is returned.
  *
@@ -111,12 +112,12 @@ typedef struct {
     uint32_t n_nodes;            /**< k-d tree nodes */
     uint32_t n_partitions;       /**< orthogonal partitions (tree leaves) */
     uint32_t n_regions;          /**< critical regions */
-    uint32_t n_halfplanes;       /**< distinct half-planes stored */
+    uint32_t n_halfplanes;       /**< distinct faces (half-planes) stored */
     uint32_t n_laws;             /**< distinct affine laws stored */
     uint32_t depth_max;          /**< worst-case tree nodes visited */
     uint32_t rows_worst;         /**< worst-case half-planes scanned in one partition */
     uint32_t table_bytes;        /**< bytes of the constant tables as compiled */
-    uint32_t storage_bytes;      /**< sizeof of the storage type (4 = float, 8 = double) */
+    uint32_t storage_bytes;      /**< bytes of one stored coefficient (2: int16 tables) */
     uint32_t sizeof_eval;        /**< sizeof(enmpc_eval_t), for binding checks */
     uint32_t sizeof_state;       /**< sizeof(enmpc_state_t) */
     uint32_t sizeof_output;      /**< sizeof(enmpc_output_t) */

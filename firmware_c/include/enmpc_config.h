@@ -5,12 +5,11 @@
 #ifndef ENMPC_CONFIG_H
 #define ENMPC_CONFIG_H
 
-/** Slack on a half-plane test: x is inside a row when a.x <= b + ENMPC_REGION_TOL.
- *  Must equal the tolerance of the law format (LAW_FORMAT.md) so that the C and
- *  the Python evaluator pick the same region at shared faces. */
-#define ENMPC_REGION_TOL (1.0e-9)
-
-/* ENMPC_U_TOL_N, the layer 3 feasibility slack on the control (N), is generated
+/* ENMPC_FACE_TOL, the slack on a face test (x is inside when sum A_i xi_i <=
+ * 4 B + ENMPC_FACE_TOL), is generated (enmpc_law_data.h) from ecu/explicit/packed.py,
+ * so that the C and its Python model pick the same region at shared faces.
+ *
+ * ENMPC_U_TOL_N, the layer 3 feasibility slack on the control (N), is generated
  * (enmpc_law_data.h): u must lie within [u_lo - tol, u_hi + tol], otherwise the
  * evaluation is infeasible and the previous control is returned; inside the
  * band u is saturated to [u_lo, u_hi]. */

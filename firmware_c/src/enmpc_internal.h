@@ -15,20 +15,21 @@
  *  @return the partition index, or -1 if the tree is malformed at this point. */
 int32_t enmpc_tree_find(const double x[ENMPC_N_PARAMS], uint32_t *nodes_p);
 
-/** Layer 2: sequential search of the critical regions of a partition.
+/** Layer 2: the critical region of a partition that holds x (sequential search or search tree).
  *  @param partition  partition index from enmpc_tree_find()
  *  @param x          point in the explored half of the box
+ *  @param xi         x in the partition's normalised coordinates (written)
  *  @param rows_p     incremented by the number of half-planes evaluated
  *  @param law_p      index of the region's affine law (written when found)
  *  @return the region index inside the partition, or -1 if none holds x. */
-int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], uint32_t *rows_p,
-                          uint32_t *law_p);
+int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], double xi[ENMPC_N_PARAMS],
+                          uint32_t *rows_p, uint32_t *law_p);
 
-/** Evaluate affine law @p law at @p x: u = F x + g.
+/** Evaluate affine law @p law at normalised coordinates @p xi.
  *  @param law  law index (must be < ENMPC_N_LAWS)
- *  @param x    point
+ *  @param xi   point in the partition's normalised coordinates (from enmpc_region_find())
  *  @param u    result */
-void enmpc_affine_eval(uint32_t law, const double x[ENMPC_N_PARAMS], double u[ENMPC_N_OUTPUTS]);
+void enmpc_affine_eval(uint32_t law, const double xi[ENMPC_N_PARAMS], double u[ENMPC_N_OUTPUTS]);
 
 /** @return 1 if every component of @p v (length @p n) is finite, else 0. */
 int enmpc_all_finite(const double *v, uint32_t n);

@@ -2,39 +2,49 @@
  * @file enmpc_region.c
  * @brief Layer 2: critical region inside a partition and its affine law.
  *
- * Per partition the generator chose either a sequential search of the regions
- * in stored order, or (where its worst case is smaller) a binary search tree
- * over the partition's half-planes (Tondel, Johansen and Bemporad 2003) whose
- * leaf lists the few candidate regions that may hold x; the candidates are then
- * checked row by row in stored order. Both return the first region in stored
- * order that holds x, as the Python reference evaluator does.
+ * The tables are 16-bit, in the partition's normalised coordinates
+ * xi = (x - c) * s (the box becomes [-1, 1]^4; see ecu/explicit/packed.py, whose
+ * evaluator this code must match point by point):
  *
- * Half-planes are stored once; a region refers to each of its rows by
- * (index << 1) | negate, so a face shared by two neighbouring regions with
- * opposite orientation is stored only once.
+ *  - a face is int16 (A_0..A_3, B): x is inside when sum A_i xi_i <= 4 B + FACE_TOL;
+ *    a region refers to each of its faces by (face << 1) | negate, so the face two
+ *    neighbouring regions share is stored once;
+ *  - an output row is int16 (q_0..q_3, q_g) with an int8 exponent e:
+ *    u = (sum q_i xi_i + q_g) * 2^e.
+ *
+ * Per partition the generator chose a sequential search of the regions in stored
+ * order, or a binary search tree over the partition's faces (Tondel, Johansen and
+ * Bemporad 2003) whose leaf lists the candidate regions, checked in stored order.
+ * Both return the first region (of all, or of the leaf's candidates) that holds x.
  */
 #include <math.h>
 
 #include "enmpc_internal.h"
 
-/** Test one row reference at x. @return 1 if a.x <= b + tol for the (possibly negated) row. */
-static int enmpc_row_holds(uint32_t ref, const double x[ENMPC_N_PARAMS])
+/** sum A_i xi_i of stored face @p f (summed left to right, as the Python model does). */
+static double enmpc_face_dot(uint32_t f, const double xi[ENMPC_N_PARAMS])
 {
-    const uint32_t hp = ref >> 1u;
+    const int16_t *a_p = enmpc_face[f];
+    return ((((double)a_p[0] * xi[0]) + ((double)a_p[1] * xi[1])) + ((double)a_p[2] * xi[2]))
+           + ((double)a_p[3] * xi[3]);
+}
+
+/** Test one row reference at xi. @return 1 if xi is inside the (possibly negated) face, slack included. */
+static int enmpc_row_holds(uint32_t ref, const double xi[ENMPC_N_PARAMS])
+{
+    const uint32_t f = ref >> 1u;
     int holds = 0;
 
-    if (hp < ENMPC_N_HALFPLANES) {
-        const enmpc_store_t *a_p = enmpc_hp[hp];
-        const double dot = ((double)a_p[0] * x[0]) + ((double)a_p[1] * x[1]) + ((double)a_p[2] * x[2])
-                           + ((double)a_p[3] * x[3]);
-        const double b = (double)a_p[ENMPC_N_PARAMS];
+    if (f < ENMPC_N_FACES) {
+        const double dot = enmpc_face_dot(f, xi);
+        const double b = 4.0 * (double)enmpc_face[f][ENMPC_N_PARAMS];
         if ((ref & 1u) != 0u) {
-            if ((-dot) <= ((-b) + ENMPC_REGION_TOL)) {
+            if ((-dot) <= ((-b) + ENMPC_FACE_TOL)) {
                 holds = 1;
             } else {
                 holds = 0;
             }
-        } else if (dot <= (b + ENMPC_REGION_TOL)) {
+        } else if (dot <= (b + ENMPC_FACE_TOL)) {
             holds = 1;
         } else {
             holds = 0;
@@ -45,8 +55,8 @@ static int enmpc_row_holds(uint32_t ref, const double x[ENMPC_N_PARAMS])
     return holds;
 }
 
-/** @return 1 if every row of global region @p r holds at x (rows counted in @p rows_p). */
-static int enmpc_region_holds(uint32_t r, const double x[ENMPC_N_PARAMS], uint32_t *rows_p)
+/** @return 1 if every row of global region @p r holds at xi (rows counted in @p rows_p). */
+static int enmpc_region_holds(uint32_t r, const double xi[ENMPC_N_PARAMS], uint32_t *rows_p)
 {
     const uint32_t row_first = (uint32_t)enmpc_region_row_start[r];
     const uint32_t row_last = (uint32_t)enmpc_region_row_start[r + 1u];
@@ -56,14 +66,14 @@ static int enmpc_region_holds(uint32_t r, const double x[ENMPC_N_PARAMS], uint32
     while ((inside != 0) && (k < ENMPC_ROWS_PER_REGION_MAX) && ((row_first + k) < row_last)
            && ((row_first + k) < ENMPC_N_ROW_REFS)) {
         *rows_p += 1u;
-        inside = enmpc_row_holds((uint32_t)enmpc_row_ref[row_first + k], x);
+        inside = enmpc_row_holds((uint32_t)enmpc_row_ref[row_first + k], xi);
         k++;
     }
     return inside;
 }
 
 /** Sequential search of regions [first, last). @return the global region, or -1. */
-static int32_t enmpc_search_sequential(uint32_t first, uint32_t last, const double x[ENMPC_N_PARAMS],
+static int32_t enmpc_search_sequential(uint32_t first, uint32_t last, const double xi[ENMPC_N_PARAMS],
                                        uint32_t *rows_p)
 {
     int32_t found = -1;
@@ -72,7 +82,7 @@ static int32_t enmpc_search_sequential(uint32_t first, uint32_t last, const doub
     while ((found < 0) && (i < ENMPC_REGIONS_PER_PARTITION_MAX) && ((first + i) < last)
            && ((first + i) < ENMPC_N_REGIONS)) {
         const uint32_t r = first + i;
-        if (enmpc_region_holds(r, x, rows_p) != 0) {
+        if (enmpc_region_holds(r, xi, rows_p) != 0) {
             found = (int32_t)r;
         } else {
             /* not in this region: next region */
@@ -83,28 +93,31 @@ static int32_t enmpc_search_sequential(uint32_t first, uint32_t last, const doub
 }
 
 /** Descend the search tree from @p root. @return the leaf reached, or -1 for a malformed table. */
-static int32_t enmpc_tree_leaf_of(uint32_t root, const double x[ENMPC_N_PARAMS], uint32_t *rows_p)
+static int32_t enmpc_tree_leaf_of(uint32_t root, const double xi[ENMPC_N_PARAMS], uint32_t *rows_p)
 {
     int32_t leaf = -1;
     uint32_t node = root;
     uint32_t step = 0u;
     int done = 0;
 
-    /* At most ENMPC_BST_DEPTH_MAX tests; children have larger indices than their
+    /* At most ENMPC_SEARCH_DEPTH_MAX tests; children have larger indices than their
      * parent, so a malformed table ends the loop. */
-    while ((done == 0) && (step < ENMPC_BST_DEPTH_MAX)) {
+    while ((done == 0) && (step < ENMPC_SEARCH_DEPTH_MAX)) {
+        const uint32_t f = (uint32_t)enmpc_tree_face[node];
         int32_t next;
         *rows_p += 1u;
         step++;
-        if (enmpc_row_holds((uint32_t)enmpc_bst_hp[node] & ~1u, x) != 0) {
-            next = (int32_t)enmpc_bst_left[node];
+        if (f >= ENMPC_N_FACES) {
+            next = (int32_t)node; /* malformed: ends the loop below */
+        } else if (enmpc_face_dot(f, xi) <= (4.0 * (double)enmpc_face[f][ENMPC_N_PARAMS])) {
+            next = (int32_t)enmpc_tree_lo[node];
         } else {
-            next = (int32_t)enmpc_bst_right[node];
+            next = (int32_t)enmpc_tree_hi[node];
         }
         if (next < 0) {
             leaf = -next - 1;
             done = 1;
-        } else if ((next <= (int32_t)node) || (next >= (int32_t)ENMPC_N_BST_NODES)) {
+        } else if ((next <= (int32_t)node) || (next >= (int32_t)ENMPC_N_TREE_NODES)) {
             done = 1;
         } else {
             node = (uint32_t)next;
@@ -113,21 +126,21 @@ static int32_t enmpc_tree_leaf_of(uint32_t root, const double x[ENMPC_N_PARAMS],
     return leaf;
 }
 
-/** Search tree from @p root; candidates must lie in [first, last). @return the global region, or -1. */
-static int32_t enmpc_search_tree(uint32_t root, uint32_t first, uint32_t last, const double x[ENMPC_N_PARAMS],
+/** Search tree from @p root; candidates index [first, last). @return the global region, or -1. */
+static int32_t enmpc_search_tree(uint32_t root, uint32_t first, uint32_t last, const double xi[ENMPC_N_PARAMS],
                                  uint32_t *rows_p)
 {
     int32_t found = -1;
-    const int32_t leaf = enmpc_tree_leaf_of(root, x, rows_p);
+    const int32_t leaf = enmpc_tree_leaf_of(root, xi, rows_p);
 
-    if ((leaf >= 0) && (leaf < (int32_t)ENMPC_N_BST_LEAVES)) {
-        const uint32_t c_first = (uint32_t)enmpc_bst_leaf_start[leaf];
-        const uint32_t c_last = (uint32_t)enmpc_bst_leaf_start[leaf + 1];
+    if ((leaf >= 0) && (leaf < (int32_t)ENMPC_N_LEAVES)) {
+        const uint32_t c_first = (uint32_t)enmpc_leaf_start[leaf];
+        const uint32_t c_last = (uint32_t)enmpc_leaf_start[leaf + 1];
         uint32_t i = 0u;
-        while ((found < 0) && (i < ENMPC_BST_CANDS_MAX) && ((c_first + i) < c_last)
-               && ((c_first + i) < ENMPC_N_BST_CANDS)) {
-            const uint32_t r = (uint32_t)enmpc_bst_cand[c_first + i];
-            if ((r >= first) && (r < last) && (enmpc_region_holds(r, x, rows_p) != 0)) {
+        while ((found < 0) && (i < ENMPC_LEAF_CANDS_MAX) && ((c_first + i) < c_last)
+               && ((c_first + i) < ENMPC_N_LEAF_CANDS)) {
+            const uint32_t r = first + (uint32_t)enmpc_leaf_cand[c_first + i];
+            if ((r < last) && (enmpc_region_holds(r, xi, rows_p) != 0)) {
                 found = (int32_t)r;
             } else {
                 /* not this candidate */
@@ -140,21 +153,25 @@ static int32_t enmpc_search_tree(uint32_t root, uint32_t first, uint32_t last, c
     return found;
 }
 
-int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], uint32_t *rows_p,
-                          uint32_t *law_p)
+int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], double xi[ENMPC_N_PARAMS],
+                          uint32_t *rows_p, uint32_t *law_p)
 {
     int32_t found = -1;
 
     if ((partition >= 0) && (partition < (int32_t)ENMPC_N_PARTITIONS)) {
         const uint32_t first = (uint32_t)enmpc_part_region_start[partition];
         const uint32_t last = (uint32_t)enmpc_part_region_start[partition + 1];
-        const int32_t root = (int32_t)enmpc_part_bst_root[partition];
+        const int32_t root = (int32_t)enmpc_part_tree_root[partition];
         int32_t r;
+        uint32_t i;
 
-        if ((root >= 0) && (root < (int32_t)ENMPC_N_BST_NODES)) {
-            r = enmpc_search_tree((uint32_t)root, first, last, x, rows_p);
+        for (i = 0u; i < ENMPC_N_PARAMS; i++) {
+            xi[i] = (x[i] - (double)enmpc_part_c[partition][i]) * (double)enmpc_part_s[partition][i];
+        }
+        if ((root >= 0) && (root < (int32_t)ENMPC_N_TREE_NODES)) {
+            r = enmpc_search_tree((uint32_t)root, first, last, xi, rows_p);
         } else {
-            r = enmpc_search_sequential(first, last, x, rows_p);
+            r = enmpc_search_sequential(first, last, xi, rows_p);
         }
         if ((r >= 0) && ((uint32_t)enmpc_region_law[r] < ENMPC_N_LAWS)) {
             *law_p = (uint32_t)enmpc_region_law[r];
@@ -168,16 +185,18 @@ int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], uin
     return found;
 }
 
-void enmpc_affine_eval(uint32_t law, const double x[ENMPC_N_PARAMS], double u[ENMPC_N_OUTPUTS])
+void enmpc_affine_eval(uint32_t law, const double xi[ENMPC_N_PARAMS], double u[ENMPC_N_OUTPUTS])
 {
     uint32_t i;
 
     for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
         const uint32_t k = (uint32_t)enmpc_law_rows[law][i];
         if (k < ENMPC_N_UROWS) {
-            const enmpc_store_t *f_p = enmpc_urow[k];
-            u[i] = ((double)f_p[0] * x[0]) + ((double)f_p[1] * x[1]) + ((double)f_p[2] * x[2])
-                   + ((double)f_p[3] * x[3]) + (double)f_p[ENMPC_N_PARAMS];
+            const int16_t *q_p = enmpc_urow[k];
+            const double dot = (((((double)q_p[0] * xi[0]) + ((double)q_p[1] * xi[1])) + ((double)q_p[2] * xi[2]))
+                                + ((double)q_p[3] * xi[3]))
+                               + (double)q_p[ENMPC_N_PARAMS];
+            u[i] = ldexp(dot, (int)enmpc_urow_exp[k]);
         } else {
             u[i] = NAN; /* malformed table: layer 3 rejects a non-finite control */
         }

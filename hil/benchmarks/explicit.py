@@ -12,6 +12,8 @@ whole box (widened by 10 % per side, so the clamping path is timed too) for the 
   half-planes the generator's worst-case operation count has beyond that point's, charged at the
   least-squares cost per operation (see ``firmware_c/bench/enmpc_bench.c``); the larger of the
   bounds from the two point sets.
+- ``explicit_tree_*``: the same figures and the table size for the same law built with layer 2
+  search trees (``brakehil codegen --search tree``): the worst case the trees buy, and their memory.
 - ``ctypes_call_us_p50``: one ``enmpc_law_evaluate`` through ctypes from Python (what the ECU
   process pays per tick, arguments prepared); ``firmware_step_us_p50``: the whole
   ``FirmwareController.step`` (references, law, pressures, BrakeRequest).
@@ -19,9 +21,9 @@ whole box (widened by 10 % per side, so the clamping path is timed too) for the 
   warm-started from a neighbouring point one tick away as in the closed loop (the implicit
   benchmark's method; its own ``implicit_solve_ms_*`` are the same quantity on more points).
   ``speedup_vs_implicit`` = that p50 / ``explicit_eval_ns_p50``.
-- ``table_bytes``: the tables as compiled into the host library (double storage);
-  ``mcu_table_bytes``: the same tables in the MCU build (float storage);
-  ``mcu_*``: the Cortex-M4F build (float storage) from ``arm-none-eabi-size``: flash = text + data
+- ``table_bytes``: the tables as compiled into the host library (16-bit, ``ecu.explicit.packed``);
+  ``mcu_table_bytes``: the same tables in the MCU build;
+  ``mcu_*``: the Cortex-M4F build from ``arm-none-eabi-size``: flash = text + data
   of the controller's objects (evaluator + tables), RAM = data + bss + the stack bound (sum of
   every controller function's frame, from -fstack-usage; no recursion) + the state struct.
 """
@@ -38,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ecu import references
+from ecu import codegen, references
 from ecu.config import DEFAULT_PATH, ControllerConfig
 from ecu.explicit import artifact
 from ecu.firmware import DEFAULT_LAW, EvalT, Firmware, FirmwareController
@@ -50,21 +52,23 @@ from hil.settings import load
 FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware_c"
 
 
-def _make(target: str, build_dir: Path | None = None) -> str:
+def _make(target: str, build_dir: Path | None = None, gen_dir: Path | None = None) -> str:
     cmd = ["make", "-s", "-C", str(FIRMWARE_DIR), target]
     if build_dir is not None:
         cmd.append(f"BUILD_DIR={build_dir}")
+    if gen_dir is not None:
+        cmd.append(f"GEN_DIR={gen_dir}")
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"make -C firmware_c {target} failed:\n{proc.stdout}{proc.stderr}")
     return proc.stdout
 
 
-def _native(points: np.ndarray, workdir: Path) -> dict[str, float]:
+def _native(points: np.ndarray, workdir: Path, build_dir: Path = FIRMWARE_DIR / "build") -> dict[str, float]:
     path = workdir / "points.txt"
     np.savetxt(path, points, fmt="%.17g")
     proc = subprocess.run(
-        [str(FIRMWARE_DIR / "build" / "enmpc_bench"), str(path), "5"],
+        [str(build_dir / "enmpc_bench"), str(path), "5"],
         capture_output=True,
         text=True,
         check=True,
@@ -120,6 +124,22 @@ def _implicit_ms(cfg: ControllerConfig, points: np.ndarray) -> tuple[float, int]
     return float(np.percentile(warm_ms, 50)), failures
 
 
+def _tree_build(law: artifact.Law, workdir: Path, same: np.ndarray, box: np.ndarray) -> dict[str, object]:
+    """The same law with layer 2 search trees (``brakehil codegen --search tree``), side by side."""
+    gen = codegen.generate(law, search="tree")
+    gen.write(workdir / "tree-gen")
+    _make("bench", workdir / "tree-build", workdir / "tree-gen")
+    a = _native(same, workdir, workdir / "tree-build")
+    b = _native(box, workdir, workdir / "tree-build")
+    return {
+        "explicit_tree_table_bytes": gen.table_bytes,
+        "explicit_tree_ops_worst": int(a["ops_worst"]),
+        "explicit_tree_eval_ns_p50": a["p50_ns"],
+        "explicit_tree_eval_ns_p99": a["p99_ns"],
+        "explicit_tree_eval_ns_worst_bound": max(a["worst_bound_ns"], b["worst_bound_ns"]),
+    }
+
+
 def _mcu(workdir: Path) -> dict[str, object]:
     try:
         out = _make("mcu", workdir / "mcu-build")
@@ -141,7 +161,7 @@ def _mcu(workdir: Path) -> dict[str, object]:
         "mcu_table_bytes": int(tables.group(1)) + int(tables.group(2)) if tables else None,
         "mcu_image_flash_bytes": int(image.group(1)) + int(image.group(2)),
         "mcu_image_ram_bytes": int(image.group(2)) + int(image.group(3)),
-        "mcu_note": "Cortex-M4F, -Os, float tables, double arithmetic; image includes newlib start-up",
+        "mcu_note": "Cortex-M4F, -Os, 16-bit tables, double arithmetic; image includes newlib start-up",
     }
 
 
@@ -167,6 +187,7 @@ def measure(law_path: Path, quick: bool) -> dict[str, object]:
         work = Path(tmp)
         a = _native(same, work)
         b = _native(box, work)
+        tree = _tree_build(law, work, same, box)
         mcu = _mcu(work)
     implicit_p50, failures = _implicit_ms(cfg, same[: 30 if quick else 300])
     explicit_p50 = a["p50_ns"]
@@ -193,5 +214,6 @@ def measure(law_path: Path, quick: bool) -> dict[str, object]:
         "speedup_vs_implicit": implicit_p50 * 1e6 / explicit_p50 if explicit_p50 > 0 else None,
         "table_bytes": fw.info["table_bytes"],
         "table_storage_bytes": fw.info["storage_bytes"],
+        **tree,
         **mcu,
     }

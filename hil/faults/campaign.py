@@ -786,12 +786,18 @@ def _last_request_before(frames_p, codec: Codec, wall0: float, onset: float, log
     return max(times) if times else None
 
 
+# The plant's trace runs on the plant's monotonic clock, the recording on the harness's receive
+# timestamps (the kernel's wall clock): the two are aligned to within a few milliseconds, so the
+# first request after a release can appear applied just before the recording shows it arrive.
+CLOCK_ALIGNMENT_S = 5e-3
+
+
 def _failsafe_figures(plant_trace: Path, t_failsafe: float, end: float) -> dict:
     """From the plant's trace: requests applied while the unit should be released (must be none),
     and the actual pressure when the release began and when the fault ended."""
     tr = np.load(plant_trace)
     t, applied, p_act = tr["t_s"], tr["p_req_bar"], tr["p_act_bar"]
-    span = (t > t_failsafe + 2e-3) & (t < end - 1e-9)
+    span = (t > t_failsafe + 2e-3) & (t < end - CLOCK_ALIGNMENT_S)
     return {
         "failsafe_violations": int(np.sum(np.any(applied[span] > 0.0, axis=1))),
         "p_act_max_at_failsafe_bar": float(np.interp(t_failsafe, t, p_act.max(axis=1))),

@@ -41,7 +41,7 @@ def test_every_subcommand_rejects_an_unknown_option(capsys, name):
     ("argv", "fragment"),
     [
         (["bench", "--only", "nope"], "invalid choice: 'nope'"),
-        (["codegen", "--storage", "int128"], "invalid choice: 'int128'"),
+        (["codegen", "--search", "bisect"], "invalid choice: 'bisect'"),
         (["series"], "the following arguments are required: --out"),
         (["series", "--out", "OUT", "--bus", "carrier-pigeon"], "invalid choice: 'carrier-pigeon'"),
         (["series", "--out", "OUT", "--a-deg", "-4"], "--a-deg -4.0: must be in (0, 360] deg"),

@@ -172,10 +172,10 @@ def adversarial_points(law: artifact.Law) -> np.ndarray:
     return np.array(pts, dtype=float)
 
 
-def build(law: artifact.Law, out: Path, target: str = "all", storage: str = "double") -> Path:
+def build(law: artifact.Law, out: Path, target: str = "all", search: str = "sequential") -> Path:
     """Generate the tables for ``law`` into ``out`` and run ``make TARGET``; returns the build directory."""
     gen_dir, build_dir = out / "generated", out / "build"
-    codegen.generate(law, source="test-law", storage=storage).write(gen_dir)
+    codegen.generate(law, source="test-law", search=search).write(gen_dir)
     subprocess.run(
         ["make", "-s", "-C", str(FIRMWARE_DIR), target, f"GEN_DIR={gen_dir}", f"BUILD_DIR={build_dir}"],
         check=True,

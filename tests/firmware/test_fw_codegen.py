@@ -8,11 +8,12 @@ import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from fwlaws import GOLDEN_DIR, REPO, build, random_law
 
 from ecu import codegen
-from ecu.explicit import artifact
+from ecu.explicit import artifact, packed
 from ecu.firmware import Firmware
 from hil.cli import main as brakehil
 
@@ -50,16 +51,19 @@ def test_indices_are_integer_arrays_in_the_smallest_type():
         assert re.search(rf"extern const int8_t enmpc_{name}\[", gen.header), name
     for name in ("part_region_start", "region_row_start", "row_ref", "region_law"):
         assert re.search(rf"extern const uint8_t enmpc_{name}\[", gen.header), name
-    assert "extern const enmpc_store_t enmpc_tree_split[" in gen.header
-    assert codegen._int_type([-1, 127]) == "int8_t"
-    assert codegen._int_type([-1, 128]) == "int16_t"
-    assert codegen._int_type([0, 255]) == "uint8_t"
-    assert codegen._int_type([0, 70000]) == "uint32_t"
+    for name in ("face", "urow"):
+        assert re.search(rf"extern const int16_t enmpc_{name}\[", gen.header), name
+    assert "extern const double enmpc_tree_split[" in gen.header
+    assert "extern const float enmpc_part_s[" in gen.header
+    assert packed._smallest([-1, 127]).dtype == np.int8
+    assert packed._smallest([-1, 128]).dtype == np.int16
+    assert packed._smallest([0, 255]).dtype == np.uint8
+    assert packed._smallest([0, 70000]).dtype == np.uint32
 
 
 def test_deduplication_and_operation_count():
     law = random_law(seed=5, depth=4, cuts=3)
-    gen = codegen.generate(law, search="sequential")
+    gen = codegen.generate(law)
     rows = [len(r.b) for p in law.partitions for r in p.regions]
     # every cut is shared by the regions on both sides, with opposite orientation: stored once
     assert gen.n_row_refs == sum(rows)
@@ -75,19 +79,19 @@ def test_deduplication_and_operation_count():
 def test_search_trees_cut_the_worst_case():
     """Regions that are the cells of 3 hyperplanes: the tree needs 3 tests + one region's 3 rows."""
     law = random_law(seed=5, depth=4, cuts=3)
-    seq, tree = codegen.generate(law, search="sequential"), codegen.generate(law)
+    seq, tree = codegen.generate(law), codegen.generate(law, search="tree")
     assert tree.ops.rows_worst == 6 < seq.ops.rows_worst
     assert "search tree in 16 partitions" in tree.header
     assert tree.table_bytes > seq.table_bytes  # the trees cost some memory
 
 
-@pytest.mark.parametrize("storage", ["double", "float"])
-def test_table_bytes_match_the_compiled_tables(tmp_path, storage):
+@pytest.mark.parametrize("search", ["sequential", "tree"])
+def test_table_bytes_match_the_compiled_tables(tmp_path, search):
     law = random_law(seed=5, depth=3)
-    gen = codegen.generate(law, storage=storage)
-    fw = Firmware(build(law, tmp_path, storage=storage) / "libenmpc.so", expected_law_hash=law.law_hash)
-    assert fw.info["table_bytes"] == gen.table_bytes
-    assert fw.info["storage_bytes"] == {"double": 8, "float": 4}[storage]
+    gen = codegen.generate(law, search=search)
+    fw = Firmware(build(law, tmp_path, search=search) / "libenmpc.so", expected_law_hash=law.law_hash)
+    assert fw.info["table_bytes"] == gen.table_bytes == packed.pack(law, search=search).table_bytes
+    assert fw.info["storage_bytes"] == 2  # int16 faces and laws
     assert fw.info["n_regions"] == law.n_regions and fw.info["rows_worst"] == gen.ops.rows_worst
 
 

@@ -61,8 +61,8 @@ def test_c_equals_python_on_200k_random_points(law, fw):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="target not met: law 83f59af259299628 needs 3.2 MB of tables (25233 distinct half-planes, "
-    "4872 distinct laws); target 256 KiB",
+    reason="target not met: law 83f59af259299628 needs 334 kB of 16-bit tables (12398 faces, "
+    "4289 laws); target 256 KiB",
 )
 def test_the_law_is_within_the_size_targets(gen):
     assert gen.table_bytes <= 256 * 1024, f"{gen.table_bytes} table bytes (target 256 KiB)"

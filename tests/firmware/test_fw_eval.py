@@ -1,4 +1,4 @@
-"""The C evaluator against the Python reference evaluator (ecu.explicit.artifact), point by point."""
+"""The C evaluator against its Python model (ecu.explicit.packed), point by point."""
 
 from __future__ import annotations
 
@@ -9,34 +9,20 @@ import pytest
 from fwlaws import adversarial_points, random_points
 
 from ecu import firmware as fwmod
-from ecu.explicit import artifact
+from ecu.explicit import artifact, packed
 from ecu.firmware import Firmware, FirmwareError
 
 PY_FLAGS = 0x1F  # the flag bits both evaluators define
 
 
-def _python_raw_u(law: artifact.Law, x: np.ndarray, partition: int, region: int) -> np.ndarray:
-    """The law's u before saturation (what the C layer 3 judges)."""
-    xs = np.clip(np.asarray(x, float), law.box_lo, law.box_hi)
-    mirrored = xs[law.symmetry.axis] < 0.0
-    if mirrored:
-        xs[list(law.symmetry.negate)] *= -1.0
-    reg = law.partitions[partition].regions[region]
-    u = reg.F @ xs + reg.g
-    return u[list(law.symmetry.swap)] if mirrored else u
-
-
-def compare(law: artifact.Law, fw: Firmware, x: np.ndarray) -> dict[str, int]:
-    """Evaluate both at every point; assert agreement; return counts of the cases seen."""
+def compare(law: artifact.Law, fw: Firmware, x: np.ndarray, search: str = "sequential") -> dict[str, int]:
+    """Evaluate the C and the packed tables' Python model at every point; assert agreement."""
     n = len(x)
     u_prev = np.full((n, 4), -123.0)
     c = fw.evaluate_batch(x, u_prev)
-    py_u = np.full((n, 4), np.nan)
-    py_part, py_reg, py_flags = np.zeros(n, int), np.zeros(n, int), np.zeros(n, int)
-    for i in range(n):
-        u, py_part[i], py_reg[i], py_flags[i] = law.evaluate(x[i])
-        if u is not None:
-            py_u[i] = u
+    pk = packed.pack(law, search=search)
+    py_u, py_part, py_reg, py_flags = pk.evaluate_batch(x)
+    raw_u = pk.evaluate_batch(x, saturate=False)[0]
     bad = np.flatnonzero((py_part != c.partition) | (py_reg != c.region))
     assert bad.size == 0, f"{bad.size} points in another partition/region, first {x[bad[0]].tolist()}"
     no_output = np.isnan(py_u[:, 0])
@@ -50,8 +36,7 @@ def compare(law: artifact.Law, fw: Firmware, x: np.ndarray) -> dict[str, int]:
     tol = 0.01 * max(h - lo for lo, h in zip(law.u_lo, law.u_hi, strict=True))
     for i in np.flatnonzero(infeasible & ~no_output):
         assert py_flags[i] & artifact.FLAG_SATURATED and fallback[i]
-        raw = _python_raw_u(law, x[i], py_part[i], py_reg[i])
-        assert np.any(raw < np.array(law.u_lo) - tol) or np.any(raw > np.array(law.u_hi) + tol)
+        assert np.any(raw_u[i] < np.array(law.u_lo) - tol) or np.any(raw_u[i] > np.array(law.u_hi) + tol)
     # everywhere else: same flags, same u
     assert np.all((c.flags[ok] & PY_FLAGS) == py_flags[ok]) and not np.any(fallback[ok])
     np.testing.assert_allclose(c.u[ok], py_u[ok], rtol=1e-5, atol=1e-9)
@@ -117,19 +102,16 @@ def test_single_call_equals_batch(rand_law, rand_law_lib):
         assert list(r.u) == batch.u[i].tolist()
 
 
-def test_float_storage_build_stays_close(rand_law, tmp_path):
-    """The MCU storage type (float tables, double arithmetic): same regions almost everywhere, u close."""
+def test_search_tree_build_equals_python(rand_law, tmp_path):
+    """The search-tree layout (``brakehil codegen --search tree``) through the same comparison."""
     from fwlaws import build
 
-    fw32 = Firmware(build(rand_law, tmp_path, storage="float") / "libenmpc.so")
-    fw64 = Firmware(build(rand_law, tmp_path / "d") / "libenmpc.so")
-    assert fw32.info["storage_bytes"] == 4
-    x = random_points(rand_law, 20_000, seed=6, widen=0.0)
-    a, b = fw32.evaluate_batch(x), fw64.evaluate_batch(x)
-    same = (a.partition == b.partition) & (a.region == b.region)
-    assert same.mean() > 0.999
-    scale = np.abs(np.array(rand_law.u_lo))
-    assert np.max(np.abs(a.u[same] - b.u[same]) / scale) < 1e-5
+    lib = build(rand_law, tmp_path, search="tree") / "libenmpc.so"
+    fw = Firmware(lib, expected_law_hash=rand_law.law_hash)
+    seq = Firmware(build(rand_law, tmp_path / "seq") / "libenmpc.so")
+    assert fw.info["rows_worst"] < seq.info["rows_worst"]
+    seen = compare(rand_law, fw, random_points(rand_law, 50_000, seed=6), search="tree")
+    assert seen["ok"] > 45_000
 
 
 def test_missing_library_says_how_to_build_it(tmp_path):

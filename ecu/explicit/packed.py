@@ -1,0 +1,574 @@
+"""The explicit law as the firmware stores it: 16-bit tables in partition-normalised coordinates.
+
+The artifact (:mod:`ecu.explicit.artifact`) keeps the synthesis's regions in double precision
+and physical units. :func:`pack` turns it into the tables the C evaluator reads, and
+:class:`PackedLaw` evaluates those tables with the C evaluator's arithmetic, so that the C can
+be checked against it point by point (same partition, same region, same u).
+
+Per partition, x is mapped to ``xi = (x - c) * s`` with ``c`` the box centre and ``s`` the
+reciprocal half-width (both stored as float, exact in double): the box becomes ``[-1, 1]^4``
+whatever the units of the parameter (the speed axis is a hundred times wider than the others).
+
+- A face ``a . xi <= b`` is scaled to ``max |a_i| = 1`` (then ``|b| <= 4`` for a face that
+  cuts the box) and stored as int16 ``(A_i, B) = round(Q a_i, Q b / 4)``; a point is on its
+  inside when ``sum A_i xi_i <= 4 B + FACE_TOL``. Rounding moves a face by at most ``4 / Q``
+  over the box, less than ``FACE_TOL / Q``: no point of a region is lost to rounding. Faces
+  that two neighbouring regions share with opposite orientation, equal to within
+  ``MERGE_TOL`` after rounding, are stored once (tolerance-based face merging): the two
+  regions then meet on the very same stored plane.
+- An output row ``u_j = f . xi + g`` is stored as int16 ``q`` with a power-of-two exponent
+  ``e`` (int8): ``u_j = (sum q_i xi_i + q_g) * 2^e``; the exponent gives each row the full
+  16 bits (error <= 2^-15 of the row's largest coefficient per term). Rows whose value stays
+  within ``ZERO_N`` of 0 over the whole box (a wheel that does not brake) become exact zeros,
+  and equal rows are stored once.
+- Layer 2: the regions of a partition are searched in stored order (``search="sequential"``,
+  the compact form), or, with ``search="tree"``, partitions whose sequential search would
+  evaluate more than ``tree_rows`` half-planes get a binary search tree over their stored faces
+  (Tondel, Johansen and Bemporad 2003) where it beats the sequential search; its leaves list
+  the candidate regions in stored order.
+  The tree bounds the worst case far lower, at many times the memory: the faces of an mp-QP
+  partition cut through most of its regions, so each region is listed in many leaves.
+
+The evaluation otherwise follows :mod:`ecu.explicit.artifact` (clamping, symmetry, k-d tree,
+first region in stored order, saturation), with the same flags.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import HalfspaceIntersection, QhullError, cKDTree
+
+from ecu.explicit import artifact
+
+NP, NU = artifact.NP, artifact.NU
+Q = 32767  # face coefficient scale: |A_i| <= Q
+FACE_TOL = 8.0  # membership slack, in units of 1/Q of the normalised face (2.4e-4 of a half-width)
+MERGE_TOL = 3  # faces whose int16 rows differ by at most this are one face
+ZERO_N = 0.5  # an output row within this many newtons of 0 over its box is stored as 0
+SEARCH_MODES = ("sequential", "tree")
+TREE_ROWS = 0  # with search="tree": partitions whose sequential search has more rows get a tree
+TREE_DEPTH_LIMIT = 24  # a search tree is never deeper (a fixed loop bound in the C)
+# A region goes to each side of a search-tree plane it extends beyond by more than this (units
+# of 1/Q, above the numerical error of its vertices).
+TREE_MARGIN = 1e-3
+
+
+@dataclass(frozen=True)
+class OperationCount:
+    """Worst-case work of one evaluation, from the table structure."""
+
+    depth_max: int  # k-d tree nodes visited on the longest root-to-leaf path
+    rows_worst: int  # half-planes evaluated in the worst partition (search-tree tests included)
+    rows_per_region_max: int
+    regions_per_partition_max: int
+    candidates_max: int  # regions searched in the worst partition or search-tree leaf
+
+
+@dataclass(frozen=True)
+class PackedLaw:
+    """The firmware's tables (numpy arrays of the stored types) and their evaluation."""
+
+    law_hash: str
+    box_lo: np.ndarray  # (4,) float64
+    box_hi: np.ndarray
+    half_lo: np.ndarray  # explored half
+    sym_axis: int  # -1: no symmetry
+    negate: tuple[int, ...]
+    swap: tuple[int, ...]
+    u_lo: np.ndarray  # (4,) float64
+    u_hi: np.ndarray
+    # layer 1: k-d tree
+    tree_axis: np.ndarray  # int
+    tree_split: np.ndarray  # float64
+    tree_left: np.ndarray
+    tree_right: np.ndarray
+    tree_leaf: np.ndarray
+    # partitions
+    part_c: np.ndarray  # (P, 4) float32: box centre
+    part_s: np.ndarray  # (P, 4) float32: 1 / half-width
+    part_region_start: np.ndarray  # (P + 1,)
+    # regions
+    region_row_start: np.ndarray  # (R + 1,) into row_ref
+    row_ref: np.ndarray  # (face << 1) | negate
+    region_law: np.ndarray  # (R,) into law_rows
+    face: np.ndarray  # (H, 5) int16: A (4), B
+    law_rows: np.ndarray  # (L, 4) into urow
+    urow: np.ndarray  # (K, 5) int16: q (4), q_g
+    urow_exp: np.ndarray  # (K,) int8
+    # layer 2 search trees
+    part_tree_root: np.ndarray  # (P,) global node index, -1: sequential search
+    tree_face: np.ndarray  # face tested per node: sum A_i xi_i <= 4 B goes left
+    tree_lo: np.ndarray  # child node (global index), or ~leaf if < 0
+    tree_hi: np.ndarray
+    leaf_start: np.ndarray  # (leaves + 1,) into leaf_cand
+    leaf_cand: np.ndarray  # candidate regions (index inside the partition), ascending per leaf
+    ops: OperationCount
+    search_depth: int  # search-tree node tests on the longest path (0: no tree)
+
+    # ------------------------------------------------------------------ sizes
+    def tables(self) -> dict[str, np.ndarray]:
+        """Every stored table by name (the C arrays ``enmpc_<name>``)."""
+        return {
+            name: getattr(self, name)
+            for name in (
+                "tree_axis",
+                "tree_split",
+                "tree_left",
+                "tree_right",
+                "tree_leaf",
+                "part_c",
+                "part_s",
+                "part_region_start",
+                "region_row_start",
+                "row_ref",
+                "region_law",
+                "face",
+                "law_rows",
+                "urow",
+                "urow_exp",
+                "part_tree_root",
+                "tree_face",
+                "tree_lo",
+                "tree_hi",
+                "leaf_start",
+                "leaf_cand",
+            )
+        }
+
+    @property
+    def table_bytes(self) -> int:
+        """Bytes of the law's tables as stored (box, limits and swap included)."""
+        fixed = 4 * NP * 8 + 2 * NU * 8 + NU  # box, half-box (lo, hi), u limits, swap
+        return fixed + sum(int(a.nbytes) for a in self.tables().values())
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, x) -> artifact.Evaluation:
+        """One point; see :meth:`evaluate_batch`."""
+        u, part, reg, flags = self.evaluate_batch(np.asarray(x, dtype=float).reshape(1, NP))
+        return artifact.Evaluation(
+            None if np.isnan(u[0, 0]) else u[0], int(part[0]), int(reg[0]), int(flags[0])
+        )
+
+    def evaluate_batch(
+        self, x: np.ndarray, *, saturate: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """u (NaN rows: no output), partition, region (in its partition), flags, for every row of x.
+
+        The arithmetic is the C evaluator's: doubles, sums left to right, the same tolerances.
+        ``saturate=False`` returns the affine law's value before saturation (what the C's layer 3
+        judges); the flags are the same either way.
+        """
+        x = np.array(x, dtype=float).reshape(-1, NP)
+        n = len(x)
+        u = np.full((n, NU), np.nan)
+        part = np.full(n, -1, dtype=np.int64)
+        reg = np.full(n, -1, dtype=np.int64)
+        flags = np.zeros(n, dtype=np.int64)
+        finite = np.all(np.isfinite(x), axis=1)
+        flags[~finite] = artifact.FLAG_NONFINITE
+        xs = np.clip(np.where(finite[:, None], x, 0.0), self.box_lo, self.box_hi)
+        flags[finite & np.any(xs != x, axis=1)] |= artifact.FLAG_CLAMPED
+        mirrored = finite & (xs[:, self.sym_axis] < 0.0) if self.sym_axis >= 0 else np.zeros(n, bool)
+        flags[mirrored] |= artifact.FLAG_MIRRORED
+        for i in self.negate:
+            xs[mirrored, i] = -xs[mirrored, i]
+        idx = np.flatnonzero(finite)
+        part[idx] = self._locate(xs[idx])
+        for p in np.unique(part[idx]):
+            sel = idx[part[idx] == p]
+            xi = (xs[sel] - self.part_c[p].astype(float)) * self.part_s[p].astype(float)
+            reg[sel] = self._region(int(p), xi)
+            ok = sel[reg[sel] >= 0]
+            if ok.size:
+                first = int(self.part_region_start[p])
+                u[ok] = self._affine(self.region_law[first + reg[ok]], xi[reg[sel] >= 0])
+        flags[finite & (reg < 0)] |= artifact.FLAG_NO_REGION
+        m = mirrored & (reg >= 0)
+        u[m] = u[m][:, list(self.swap)]
+        has = ~np.isnan(u[:, 0])
+        sat = np.clip(u[has], self.u_lo, self.u_hi)
+        flags[np.flatnonzero(has)[np.any(sat != u[has], axis=1)]] |= artifact.FLAG_SATURATED
+        if saturate:
+            u[has] = sat
+        return u, part, reg, flags
+
+    def _locate(self, xs: np.ndarray) -> np.ndarray:
+        node = np.zeros(len(xs), dtype=np.int64)
+        for _ in range(self.ops.depth_max):
+            axis = self.tree_axis[node].astype(np.int64)
+            inner = axis >= 0
+            if not inner.any():
+                break
+            k = np.flatnonzero(inner)
+            go_left = xs[k, axis[k]] <= self.tree_split[node[k]]
+            node[k] = np.where(go_left, self.tree_left[node[k]], self.tree_right[node[k]])
+        return self.tree_leaf[node].astype(np.int64)
+
+    def _outside(self, refs: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """(points, refs): is each point outside each (possibly negated) face, slack included."""
+        f = self.face[refs >> 1].astype(float)
+        dot = ((f[:, 0] * xi[:, None, 0] + f[:, 1] * xi[:, None, 1]) + f[:, 2] * xi[:, None, 2]) + f[
+            :, 3
+        ] * xi[:, None, 3]
+        b = 4.0 * f[:, 4]
+        neg = (refs & 1).astype(bool)
+        return np.where(neg, (-dot) > ((-b) + FACE_TOL), dot > (b + FACE_TOL))
+
+    def _holds(self, p: int, xi: np.ndarray) -> np.ndarray:
+        """(points, regions of p): does each region hold each point."""
+        r0, r1 = int(self.part_region_start[p]), int(self.part_region_start[p + 1])
+        starts = self.region_row_start[r0 : r1 + 1].astype(np.int64)
+        refs = self.row_ref[starts[0] : starts[-1]].astype(np.int64)
+        if refs.size == 0:
+            return np.ones((len(xi), r1 - r0), dtype=bool)
+        outside = self._outside(refs, xi)
+        counts = np.add.reduceat(outside, np.minimum(starts[:-1] - starts[0], refs.size - 1), axis=1)
+        counts[:, starts[1:] == starts[:-1]] = 0  # a region without rows holds everywhere
+        return counts == 0
+
+    def _region(self, p: int, xi: np.ndarray) -> np.ndarray:
+        holds = self._holds(p, xi)
+        root = int(self.part_tree_root[p])
+        if root >= 0:
+            leaf = self._tree_leaf(root, xi)
+            allowed = np.zeros_like(holds)
+            for lf in np.unique(leaf):
+                cand = self.leaf_cand[self.leaf_start[lf] : self.leaf_start[lf + 1]]
+                allowed[np.ix_(leaf == lf, cand.astype(np.int64))] = True
+            holds &= allowed
+        first = np.argmax(holds, axis=1)
+        return np.where(holds.any(axis=1), first, -1)
+
+    def _tree_leaf(self, root: int, xi: np.ndarray) -> np.ndarray:
+        node = np.full(len(xi), root, dtype=np.int64)
+        leaf = np.full(len(xi), -1, dtype=np.int64)
+        for _ in range(self.search_depth):
+            k = np.flatnonzero(leaf < 0)
+            if k.size == 0:
+                break
+            f = self.face[self.tree_face[node[k]].astype(np.int64)].astype(float)
+            x = xi[k]
+            dot = ((f[:, 0] * x[:, 0] + f[:, 1] * x[:, 1]) + f[:, 2] * x[:, 2]) + f[:, 3] * x[:, 3]
+            nxt = np.where(dot <= 4.0 * f[:, 4], self.tree_lo[node[k]], self.tree_hi[node[k]]).astype(
+                np.int64
+            )
+            done = nxt < 0
+            leaf[k[done]] = ~nxt[done]
+            node[k[~done]] = nxt[~done]
+        return leaf
+
+    def _affine(self, laws: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        rows = self.law_rows[laws].astype(np.int64)  # (n, 4)
+        q = self.urow[rows].astype(float)  # (n, 4, 5)
+        e = self.urow_exp[rows].astype(np.int64)
+        x = xi[:, None, :]
+        dot = (
+            ((q[..., 0] * x[..., 0] + q[..., 1] * x[..., 1]) + q[..., 2] * x[..., 2]) + q[..., 3] * x[..., 3]
+        ) + q[..., 4]
+        return np.ldexp(dot, e)
+
+
+# ---------------------------------------------------------------------- packing
+
+
+def pack(law: artifact.Law, *, search: str = "sequential", tree_rows: int = TREE_ROWS) -> PackedLaw:
+    """The firmware tables for ``law`` (deterministic: same law, same tables)."""
+    if search not in SEARCH_MODES:
+        raise ValueError(f"search must be one of {list(SEARCH_MODES)}, got {search!r}")
+    sym = law.symmetry
+    half_lo = np.array(law.explored_lo)
+    part_c = np.zeros((len(law.partitions), NP), dtype=np.float32)
+    part_s = np.zeros((len(law.partitions), NP), dtype=np.float32)
+    faces: list[np.ndarray] = []  # canonical int rows, before merging
+    refs: list[int] = []  # (raw face << 1) | negate
+    face_part: list[int] = []
+    region_row_start, part_region_start = [0], [0]
+    law_key: dict[tuple[int, ...], int] = {}
+    urow_key: dict[tuple[int, ...], int] = {}
+    urows: list[tuple[int, ...]] = []
+    law_rows: list[tuple[int, ...]] = []
+    region_law: list[int] = []
+    for p, part in enumerate(law.partitions):
+        lo, hi = np.array(part.lo), np.array(part.hi)
+        part_c[p] = (0.5 * (lo + hi)).astype(np.float32)
+        part_s[p] = (2.0 / (hi - lo)).astype(np.float32)
+        c, s = part_c[p].astype(float), part_s[p].astype(float)
+        for reg in part.regions:
+            for a, b in zip(reg.A, reg.b, strict=True):
+                an, bn = a / s, b - a @ c  # a . x <= b  <=>  an . xi <= bn
+                scale = np.max(np.abs(an))
+                if scale == 0.0:
+                    continue
+                an, bn = an / scale, bn / scale
+                if bn >= np.sum(np.abs(an)):
+                    continue  # holds on the whole box: redundant
+                k = int(np.argmax(np.abs(an) >= 1.0 - 1e-12))
+                neg = an[k] < 0.0
+                sign = -1.0 if neg else 1.0
+                faces.append(np.r_[np.rint(sign * an * Q), np.rint(sign * bn * Q / 4.0)].astype(np.int64))
+                face_part.append(p)
+                refs.append(((len(faces) - 1) << 1) | int(neg))
+            region_row_start.append(len(refs))
+            rows = []
+            for j in range(NU):
+                fn, gn = reg.F[j] / s, reg.F[j] @ c + reg.g[j]
+                rows.append(_urow(urow_key, urows, fn, gn))
+            key = tuple(rows)
+            if key not in law_key:
+                law_key[key] = len(law_rows)
+                law_rows.append(key)
+            region_law.append(law_key[key])
+        part_region_start.append(len(region_law))
+
+    face_of, face_table = _merge_faces(faces, face_part)
+    row_ref = np.array([(int(face_of[r >> 1]) << 1) | (r & 1) for r in refs], dtype=np.int64)
+
+    # layer 2 search trees where the sequential search is long
+    n_part = len(law.partitions)
+    part_tree_root = np.full(n_part, -1, dtype=np.int64)
+    trees = _TreeTable()
+    rows_worst = cands_max = 0
+    for p in range(n_part):
+        r0, r1 = part_region_start[p], part_region_start[p + 1]
+        region_rows = [row_ref[region_row_start[r] : region_row_start[r + 1]] for r in range(r0, r1)]
+        seq = sum(len(r) for r in region_rows)
+        found = None
+        if search == "tree" and seq > tree_rows:
+            found = trees.build(region_rows, face_table)
+        if found is None:
+            rows_worst, cands_max = max(rows_worst, seq), max(cands_max, r1 - r0)
+        else:
+            part_tree_root[p] = found[0]
+            rows_worst, cands_max = max(rows_worst, found[1]), max(cands_max, found[2])
+
+    t = law.tree
+    ops = OperationCount(
+        depth_max=t.depth_max() + 1,
+        rows_worst=rows_worst,
+        rows_per_region_max=max(
+            region_row_start[r + 1] - region_row_start[r] for r in range(len(region_law))
+        ),
+        regions_per_partition_max=max(len(p.regions) for p in law.partitions),
+        candidates_max=cands_max,
+    )
+    return PackedLaw(
+        law_hash=law.law_hash,
+        box_lo=np.array(law.box_lo),
+        box_hi=np.array(law.box_hi),
+        half_lo=half_lo,
+        sym_axis=sym.axis,
+        negate=tuple(sym.negate),
+        swap=tuple(sym.swap),
+        u_lo=np.array(law.u_lo),
+        u_hi=np.array(law.u_hi),
+        tree_axis=_smallest(t.axis),
+        tree_split=np.array(t.split, dtype=float),
+        tree_left=_smallest(t.left),
+        tree_right=_smallest(t.right),
+        tree_leaf=_smallest(t.leaf),
+        part_c=part_c,
+        part_s=part_s,
+        part_region_start=_smallest(part_region_start),
+        region_row_start=_smallest(region_row_start),
+        row_ref=_smallest(row_ref),
+        region_law=_smallest(region_law),
+        face=face_table.astype(np.int16),
+        law_rows=_smallest(law_rows or [(0,) * NU]),
+        urow=np.array([r[:5] for r in urows], dtype=np.int16).reshape(-1, NP + 1),
+        urow_exp=np.array([r[5] for r in urows], dtype=np.int8),
+        part_tree_root=_smallest(part_tree_root),
+        tree_face=_smallest(trees.face or [0]),
+        tree_lo=_smallest(trees.lo or [-1]),
+        tree_hi=_smallest(trees.hi or [-1]),
+        leaf_start=_smallest(trees.leaf_start),
+        leaf_cand=_smallest(trees.cand or [0]),
+        ops=ops,
+        search_depth=trees.depth,
+    )
+
+
+def _smallest(values) -> np.ndarray:
+    """An integer array in the smallest type that holds the values (unsigned when none is negative)."""
+    a = np.asarray(values, dtype=np.int64)
+    lo, hi = (int(a.min()), int(a.max())) if a.size else (0, 0)
+    for t in (np.uint8, np.uint16, np.uint32) if lo >= 0 else (np.int8, np.int16, np.int32):
+        info = np.iinfo(t)
+        if info.min <= lo and hi <= info.max:
+            return a.astype(t)
+    raise ValueError(f"index range [{lo}, {hi}] does not fit 32 bits")
+
+
+def _urow(index: dict, urows: list, f: np.ndarray, g: float) -> int:
+    """The stored output row for ``u = f . xi + g`` (int16 mantissas, shared exponent)."""
+    coeffs = np.r_[f, g]
+    if np.sum(np.abs(coeffs)) < ZERO_N:
+        key: tuple[int, ...] = (0,) * (NP + 2)
+    else:
+        e = math.frexp(float(np.max(np.abs(coeffs))))[1] - 15  # max |coeff| / 2^e in [2^14, 2^15)
+        q = np.rint(np.ldexp(coeffs, -e)).astype(np.int64)
+        if np.any(np.abs(q) > Q):
+            e += 1
+            q = np.rint(np.ldexp(coeffs, -e)).astype(np.int64)
+        key = (*(int(v) for v in q), int(e))
+    if key not in index:
+        index[key] = len(urows)
+        urows.append(key)
+    return index[key]
+
+
+def _merge_faces(faces: list[np.ndarray], face_part: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Merge faces of one partition whose rows differ by <= MERGE_TOL; (raw -> stored, table)."""
+    if not faces:
+        return np.zeros(0, dtype=np.int64), np.zeros((1, NP + 1), dtype=np.int64)
+    rows = np.array(faces, dtype=np.int64)
+    part = np.array(face_part, dtype=np.int64)
+    # the partition index as a far-away sixth coordinate keeps partitions apart
+    pts = np.hstack([rows, (part * (4 * Q + 10 * MERGE_TOL))[:, None]]).astype(float)
+    pairs = cKDTree(pts).query_pairs(r=MERGE_TOL, p=np.inf, output_type="ndarray")
+    n = len(rows)
+    graph = (
+        coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else None
+    )
+    if graph is None:
+        labels = np.arange(n)
+    else:
+        _, labels = connected_components(graph, directed=False)
+    # stored order: first appearance; each merged face is the first member's row
+    first: dict[int, int] = {}
+    table: list[np.ndarray] = []
+    face_of = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        lab = int(labels[i])
+        if lab not in first:
+            first[lab] = len(table)
+            table.append(rows[i])
+        face_of[i] = first[lab]
+    return face_of, np.array(table, dtype=np.int64)
+
+
+def _region_vertices(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """Vertices of {x in [lo, hi] : A x <= b}, or None if it has no interior (or qhull fails).
+
+    Computed in the unit box (x = lo + (hi - lo) t) so that qhull's tolerances fit every axis.
+    """
+    w = hi - lo
+    eye = np.eye(NP)
+    h_mat = np.vstack([A * w, eye, -eye]) if len(b) else np.vstack([eye, -eye])
+    h_vec = (
+        np.concatenate([b - A @ lo, np.ones(NP), np.zeros(NP)])
+        if len(b)
+        else np.r_[np.ones(NP), np.zeros(NP)]
+    )
+    norm = np.linalg.norm(h_mat, axis=1)
+    keep = norm > 0.0
+    h_mat, h_vec = h_mat[keep] / norm[keep, None], h_vec[keep] / norm[keep]
+    cheb = linprog(
+        np.r_[np.zeros(NP), -1.0],
+        A_ub=np.hstack([h_mat, np.ones((len(h_vec), 1))]),
+        b_ub=h_vec,
+        bounds=[(None, None)] * NP + [(0.0, None)],
+        method="highs",
+    )
+    if cheb.status != 0 or cheb.x[-1] < 1e-9:
+        return None
+    try:
+        hs = HalfspaceIntersection(np.hstack([h_mat, -h_vec[:, None]]), cheb.x[:NP])
+    except (QhullError, ValueError):
+        return None
+    return lo + w * hs.intersections
+
+
+class _TreeTable:
+    """The search trees of all partitions, concatenated (children after their parent)."""
+
+    def __init__(self) -> None:
+        self.face: list[int] = []
+        self.lo: list[int] = []
+        self.hi: list[int] = []
+        self.leaf_start = [0]
+        self.cand: list[int] = []
+        self.depth = 0
+
+    def build(self, region_rows: list[np.ndarray], face_table: np.ndarray) -> tuple[int, int, int] | None:
+        """Add one partition's tree: (root node, worst-case rows, most candidates), or None (and
+        nothing added) when it would not beat the sequential search.
+
+        A node tests a stored face without slack (``sum A_i xi_i <= 4 B`` goes to ``lo``); a region
+        goes to each side it extends into by more than ``TREE_MARGIN``, judged by the vertices of the
+        region as stored (rounded, merged faces; a region whose vertices cannot be computed goes to
+        both). A point inside a stored region reaches a leaf that lists it, or one whose region
+        across the tested face holds it (it is then within ``TREE_MARGIN`` of that face); only a
+        point in a sliver that rounding opened between stored regions (where faces that met in one
+        edge no longer do, a few 1e-4 of a half-width wide) can reach a leaf without a region that
+        holds it, and gets no output (the previous control).
+        """
+        n = len(region_rows)
+        seq_worst = sum(len(r) for r in region_rows)
+        faces = sorted({int(ref) >> 1 for refs in region_rows for ref in refs})
+        if n < 3 or not faces:
+            return None
+        planes = face_table[faces].astype(float)
+        lo_side = np.ones((len(faces), n), dtype=bool)
+        hi_side = np.ones((len(faces), n), dtype=bool)
+        one = np.ones(NP)
+        for r, refs in enumerate(region_rows):
+            rows = face_table[refs >> 1].astype(float) * np.where(refs & 1, -1.0, 1.0)[:, None]
+            xi = _region_vertices(rows[:, :NP], 4.0 * rows[:, NP], -one, one)
+            if xi is None:
+                continue
+            vals = xi @ planes[:, :NP].T - 4.0 * planes[:, NP]  # (V, faces), units of 1/Q
+            below, above = vals.min(axis=0) < -TREE_MARGIN, vals.max(axis=0) > TREE_MARGIN
+            flat = ~below & ~above  # in the plane: both sides
+            lo_side[:, r] = below | flat
+            hi_side[:, r] = above | flat
+        nrows = np.array([len(r) for r in region_rows])
+        face_l: list[int] = []
+        lo_l: list[int] = []
+        hi_l: list[int] = []
+        leaves: list[list[int]] = []
+        worst = depth_max = 0
+        stack = [(np.arange(n), 0, -1, 0)]  # candidates, depth, parent, side (0 lo, 1 hi)
+        while stack:
+            cand, depth, parent, side = stack.pop()
+            best = None
+            if len(cand) > 1 and depth < TREE_DEPTH_LIMIT:
+                nl = lo_side[:, cand].sum(axis=1)
+                nr = hi_side[:, cand].sum(axis=1)
+                k = int(np.argmin(np.maximum(nl, nr) * (4 * n) + (nl + nr)))
+                if max(nl[k], nr[k]) < len(cand):
+                    best = k
+            if best is None:
+                ref = ~len(leaves)
+                leaves.append(sorted(int(r) for r in cand))
+                worst = max(worst, depth + int(nrows[cand].sum()))
+                depth_max = max(depth_max, depth)
+            else:
+                ref = len(face_l)
+                face_l.append(faces[best])
+                lo_l.append(0)
+                hi_l.append(0)
+                stack.append((cand[hi_side[best, cand]], depth + 1, ref, 1))
+                stack.append((cand[lo_side[best, cand]], depth + 1, ref, 0))
+            if parent >= 0:
+                (lo_l if side == 0 else hi_l)[parent] = ref
+        if worst >= seq_worst:
+            return None
+        node0, leaf0 = len(self.face), len(self.leaf_start) - 1
+
+        def glob(ref: int) -> int:
+            return ref + node0 if ref >= 0 else ~(~ref + leaf0)
+
+        self.face.extend(face_l)
+        self.lo.extend(glob(v) for v in lo_l)
+        self.hi.extend(glob(v) for v in hi_l)
+        for leaf in leaves:
+            self.cand.extend(leaf)
+            self.leaf_start.append(len(self.cand))
+        self.depth = max(self.depth, depth_max)
+        return node0, worst, max(len(leaf) for leaf in leaves)

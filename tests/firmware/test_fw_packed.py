@@ -1,0 +1,68 @@
+"""The 16-bit tables (ecu.explicit.packed) against the artifact they come from: what storage costs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fwlaws import random_law, random_points
+
+from ecu.explicit import artifact, packed
+
+
+def packing_error(law: artifact.Law, x: np.ndarray) -> dict[str, float]:
+    """Fraction of points in the same region, and the largest output difference (N) there."""
+    pk = packed.pack(law)
+    u, part, reg, _ = pk.evaluate_batch(x)
+    same = np.zeros(len(x), dtype=bool)
+    du = np.zeros(len(x))
+    for i, xi in enumerate(x):
+        ref = law.evaluate(xi)
+        same[i] = ref.partition == part[i] and ref.region == reg[i]
+        if same[i] and ref.u is not None:
+            du[i] = np.max(np.abs(ref.u - u[i]))
+    return {
+        "same_region": float(same.mean()),
+        "du_max_n": float(du.max()),
+        "no_output": int(np.isnan(u[:, 0]).sum()),
+    }
+
+
+def test_random_law_packs_without_losing_points():
+    law = random_law(seed=21, depth=4, cuts=4)
+    err = packing_error(law, random_points(law, 20_000, seed=1))
+    assert err["no_output"] == 0  # the regions still tile every partition
+    assert err["same_region"] > 0.999  # only points within ~1e-4 of a face may change region
+    assert err["du_max_n"] < 1e-3 * np.max(np.abs(law.u_lo))
+
+
+def test_shared_faces_are_stored_once_and_zero_rows_once():
+    law = random_law(seed=5, depth=4, cuts=3)
+    pk = packed.pack(law)
+    n_rows = sum(len(r.b) for p in law.partitions for r in p.regions)
+    assert len(pk.row_ref) == n_rows and len(pk.face) <= 3 * len(law.partitions) < n_rows
+    zero_rows = np.flatnonzero(~np.any(pk.urow, axis=1))
+    assert len(zero_rows) == 1  # every wheel that does not brake in any region shares one row
+
+
+def test_rounding_stays_within_the_face_slack():
+    """Each stored face is within FACE_TOL of the artifact's face it came from, over the box."""
+    law = random_law(seed=9, depth=3, cuts=4)
+    pk = packed.pack(law)
+    for p, part in enumerate(law.partitions):
+        c, s = pk.part_c[p].astype(float), pk.part_s[p].astype(float)
+        r0 = int(pk.part_region_start[p])
+        corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * 4)).reshape(4, -1).T
+        for k, reg in enumerate(part.regions):
+            refs = pk.row_ref[pk.region_row_start[r0 + k] : pk.region_row_start[r0 + k + 1]].astype(int)
+            for a, b, ref in zip(reg.A, reg.b, refs, strict=True):
+                an, bn = a / s, b - a @ c
+                scale = np.max(np.abs(an))
+                f = pk.face[ref >> 1].astype(float) * (-1.0 if ref & 1 else 1.0)
+                stored = corners @ f[:4] - 4.0 * f[4]
+                exact = (corners @ an - bn) / scale * packed.Q
+                assert np.max(np.abs(stored - exact)) < packed.FACE_TOL
+
+
+def test_bad_search_mode_is_refused():
+    with pytest.raises(ValueError, match="search must be one of"):
+        packed.pack(artifact.synthetic_law(), search="bisect")
