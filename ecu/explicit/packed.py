@@ -29,8 +29,10 @@ whatever the units of the parameter (the speed axis is a hundred times wider tha
   The tree bounds the worst case far lower, at many times the memory: the faces of an mp-QP
   partition cut through most of its regions, so each region is listed in many leaves.
 
-The evaluation otherwise follows :mod:`ecu.explicit.artifact` (clamping, symmetry, k-d tree,
-first region in stored order, saturation), with the same flags.
+Regions are stored largest first within their partition (the sequential search then finds the
+likely ones first; ``region_source`` maps a stored region back to the artifact's index). The
+evaluation otherwise follows :mod:`ecu.explicit.artifact` (clamping, symmetry, k-d tree, first
+region in stored order, saturation), with the same flags.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import HalfspaceIntersection, QhullError, cKDTree
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError, cKDTree
 
 from ecu.explicit import artifact
 
@@ -97,6 +99,7 @@ class PackedLaw:
     region_row_start: np.ndarray  # (R + 1,) into row_ref
     row_ref: np.ndarray  # (face << 1) | negate
     region_law: np.ndarray  # (R,) into law_rows
+    region_source: np.ndarray  # (R,) the region's index in its partition in the artifact (not stored)
     face: np.ndarray  # (H, 5) int16: A (4), B
     law_rows: np.ndarray  # (L, 4) into urow
     urow: np.ndarray  # (K, 5) int16: q (4), q_g
@@ -294,12 +297,16 @@ def pack(law: artifact.Law, *, search: str = "sequential", tree_rows: int = TREE
     urows: list[tuple[int, ...]] = []
     law_rows: list[tuple[int, ...]] = []
     region_law: list[int] = []
+    region_source: list[int] = []
     for p, part in enumerate(law.partitions):
         lo, hi = np.array(part.lo), np.array(part.hi)
         part_c[p] = (0.5 * (lo + hi)).astype(np.float32)
         part_s[p] = (2.0 / (hi - lo)).astype(np.float32)
         c, s = part_c[p].astype(float), part_s[p].astype(float)
-        for reg in part.regions:
+        for k in _by_volume(part):
+            reg = part.regions[k]
+            region_source.append(k)
+            rows_xi = []
             for a, b in zip(reg.A, reg.b, strict=True):
                 an, bn = a / s, b - a @ c  # a . x <= b  <=>  an . xi <= bn
                 scale = np.max(np.abs(an))
@@ -308,8 +315,10 @@ def pack(law: artifact.Law, *, search: str = "sequential", tree_rows: int = TREE
                 an, bn = an / scale, bn / scale
                 if bn >= np.sum(np.abs(an)):
                     continue  # holds on the whole box: redundant
-                k = int(np.argmax(np.abs(an) >= 1.0 - 1e-12))
-                neg = an[k] < 0.0
+                rows_xi.append((an, bn))
+            for an, bn in rows_xi:
+                lead = int(np.argmax(np.abs(an) >= 1.0 - 1e-12))
+                neg = an[lead] < 0.0
                 sign = -1.0 if neg else 1.0
                 faces.append(np.r_[np.rint(sign * an * Q), np.rint(sign * bn * Q / 4.0)].astype(np.int64))
                 face_part.append(p)
@@ -378,6 +387,7 @@ def pack(law: artifact.Law, *, search: str = "sequential", tree_rows: int = TREE
         region_row_start=_smallest(region_row_start),
         row_ref=_smallest(row_ref),
         region_law=_smallest(region_law),
+        region_source=np.array(region_source, dtype=np.int64),
         face=face_table.astype(np.int16),
         law_rows=_smallest(law_rows or [(0,) * NU]),
         urow=np.array([r[:5] for r in urows], dtype=np.int16).reshape(-1, NP + 1),
@@ -391,6 +401,24 @@ def pack(law: artifact.Law, *, search: str = "sequential", tree_rows: int = TREE
         ops=ops,
         search_depth=trees.depth,
     )
+
+
+def _by_volume(part: artifact.Partition) -> list[int]:
+    """The partition's regions, largest first (ties: artifact order).
+
+    The sequential search returns the first region that holds x; the regions tile the box, so the
+    order changes the answer only in the slack bands along shared faces, and the work: a point
+    is most likely in a large region, which is then found after the fewest rejected rows.
+    """
+    lo, hi = np.array(part.lo), np.array(part.hi)
+    vol = []
+    for reg in part.regions:
+        v = _region_vertices(reg.A, reg.b, lo, hi)
+        try:
+            vol.append(ConvexHull((v - lo) / (hi - lo)).volume if v is not None else 0.0)
+        except (QhullError, ValueError):
+            vol.append(0.0)
+    return sorted(range(len(vol)), key=lambda k: (-vol[k], k))
 
 
 def _smallest(values) -> np.ndarray:

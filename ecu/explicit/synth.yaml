@@ -28,11 +28,19 @@ tolerances:
   # soft-bound violation in units of the slack scaling (6 deg/s, 4.5 deg) or tyre-capacity
   # violation in units of the largest brake force. They bound the error at the test points,
   # which include the box vertices where the local QP extrapolates furthest; inside the boxes
-  # the errors are several times smaller (brakehil validate reports them). Tighter values
-  # exceed the seed's complexity (rho 0.25: about 5,700 regions; 0.15: about 11,000).
-  eps: 0.6
-  rho: 0.3
-  gamma: 0.3
+  # the errors are several times smaller (brakehil validate reports them). The values are
+  # set by the flash the firmware tables may take (256 KiB, ecu/explicit/packed.py):
+  #   eps/rho/gamma 0.6/0.3/0.3: 4,872 regions, 334 kB; validate: solution error p99 0.13,
+  #     cost error p99 0.14; R13-H in-process vs implicit: |dJ| <= 0.0005 pp, RMS of the
+  #     pressure-request difference 1.8 bar (worst run 2.4);
+  #   0.8/0.4/0.4 (these): 3,624 regions, 244 kB; solution error p99 0.25, cost error p99 0.49;
+  #     |dJ| <= 0.0005 pp, RMS 3.1 bar (worst run 5.6), every run passes, no fallback;
+  #   0.9/0.45/0.45: 3,035 regions, 205 kB; |dJ| <= 0.012 pp, RMS 3.2 bar (worst 5.6), and
+  #     16 ticks where layer 3 refused a law value (+200 N: a driving force) and fell back.
+  # Tighter values exceed the seed's complexity (rho 0.25: about 5,700 regions).
+  eps: 0.8
+  rho: 0.4
+  gamma: 0.4
 
 # eps is relative to max(V*, cost_floor): V of a moderate intervention is ~0.1-0.4.
 cost_floor: 0.05
@@ -45,7 +53,10 @@ random_points: 6
 # fraction of the full braking force (ecu/explicit/merge.py); 0 switches merging off.
 merge_tol: 0.08
 # A box whose explicit solution has more regions than this is split (while it can be).
-max_box_regions: 150
+# Splitting for complexity multiplies the regions (at 0.6/0.3/0.3: 40 gives 9,644 regions,
+# 150 gives 4,872, 400 gives 4,406): the mp-QP's regions meet along the soft bounds, and both
+# halves of a split box keep them.
+max_box_regions: 400
 # Hessian of the local QP: "lagrangian" (exact first-order sensitivity) or "cost" (V only).
 hessian: lagrangian
 

@@ -59,10 +59,14 @@ def test_c_equals_python_on_200k_random_points(law, fw):
     assert seen["ok"] > 150_000
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="target not met: law 83f59af259299628 needs 334 kB of 16-bit tables (12398 faces, "
-    "4289 laws); target 256 KiB",
-)
-def test_the_law_is_within_the_size_targets(gen):
+def test_the_law_is_within_the_size_target(gen):
     assert gen.table_bytes <= 256 * 1024, f"{gen.table_bytes} table bytes (target 256 KiB)"
+
+
+def test_packed_tables_reproduce_the_committed_law(law):
+    """What 16-bit storage costs on the real law: the region almost everywhere, the outputs to
+    well under a newton where the region is the same."""
+    from test_fw_packed import packing_error
+
+    err = packing_error(law, random_points(law, 5000, seed=13, widen=0.0))
+    assert err["same_region"] > 0.999 and err["du_max_n"] < 5.0, err

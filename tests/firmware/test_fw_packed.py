@@ -17,7 +17,8 @@ def packing_error(law: artifact.Law, x: np.ndarray) -> dict[str, float]:
     du = np.zeros(len(x))
     for i, xi in enumerate(x):
         ref = law.evaluate(xi)
-        same[i] = ref.partition == part[i] and ref.region == reg[i]
+        stored = int(pk.part_region_start[part[i]]) + int(reg[i]) if reg[i] >= 0 else -1
+        same[i] = ref.partition == part[i] and ref.region == (pk.region_source[stored] if stored >= 0 else -1)
         if same[i] and ref.u is not None:
             du[i] = np.max(np.abs(ref.u - u[i]))
     return {
@@ -52,7 +53,8 @@ def test_rounding_stays_within_the_face_slack():
         c, s = pk.part_c[p].astype(float), pk.part_s[p].astype(float)
         r0 = int(pk.part_region_start[p])
         corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * 4)).reshape(4, -1).T
-        for k, reg in enumerate(part.regions):
+        for k in range(len(part.regions)):
+            reg = part.regions[int(pk.region_source[r0 + k])]
             refs = pk.row_ref[pk.region_row_start[r0 + k] : pk.region_row_start[r0 + k + 1]].astype(int)
             for a, b, ref in zip(reg.A, reg.b, refs, strict=True):
                 an, bn = a / s, b - a @ c

@@ -55,7 +55,7 @@ const uint8_t enmpc_region_row_start[ENMPC_N_REGIONS + 1u] = {
 };
 
 const uint8_t enmpc_row_ref[ENMPC_N_ROW_REFS] = {
-    0u, 1u, 2u, 3u, 4u, 3u, 5u
+    1u, 0u, 2u, 3u, 4u, 3u, 5u
 };
 
 const uint8_t enmpc_region_law[ENMPC_N_REGIONS] = {
@@ -72,21 +72,21 @@ const uint8_t enmpc_law_rows[ENMPC_N_LAWS][ENMPC_N_OUTPUTS] = {
     {0u, 0u, 0u, 0u},
     {1u, 2u, 3u, 4u},
     {5u, 6u, 7u, 8u},
-    {9u, 10u, 7u, 11u},
+    {9u, 10u, 3u, 11u},
     {12u, 13u, 14u, 15u},
     {16u, 17u, 18u, 19u}
 };
 
 const int16_t enmpc_urow[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u] = {
     {0, 0, 0, 0, 0},
-    {0, 0, 0, 0, -20480},
-    {0, 0, 0, 0, -20480},
-    {0, 0, 0, 0, -20480},
-    {0, 0, 0, 0, -30720},
     {-12800, 3200, -800, 1120, -28000},
     {-12800, 0, -800, 0, -29600},
     {-12800, 2560, 0, 1120, -22400},
     {-9600, -2560, -200, 0, -22200},
+    {0, 0, 0, 0, -20480},
+    {0, 0, 0, 0, -20480},
+    {0, 0, 0, 0, -20480},
+    {0, 0, 0, 0, -30720},
     {-12800, 3200, -800, 1120, -29600},
     {-12800, 0, -800, 0, -31200},
     {-9600, -2560, -200, 0, -22600},
@@ -101,7 +101,7 @@ const int16_t enmpc_urow[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u] = {
 };
 
 const int8_t enmpc_urow_exp[ENMPC_N_UROWS] = {
-    0, -11, -10, -12, -11, -5, -4, -6, -4, -5, -4, -4,
+    0, -5, -4, -6, -4, -11, -10, -12, -11, -5, -4, -4,
     -4, -4, -6, -4, -3, -3, -5, -3
 };
 
