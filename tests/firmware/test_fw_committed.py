@@ -64,9 +64,10 @@ def test_the_law_is_within_the_size_target(gen):
 
 
 def test_packed_tables_reproduce_the_committed_law(law):
-    """What 16-bit storage costs on the real law: the region almost everywhere, the outputs to
-    well under a newton where the region is the same."""
+    """What 16-bit storage costs on the real law: the same region except within the face slack
+    (where the larger region, stored first, wins), and the outputs within a few newtons
+    everywhere (the law is continuous across those faces; full braking is about 7 kN)."""
     from test_fw_packed import packing_error
 
     err = packing_error(law, random_points(law, 5000, seed=13, widen=0.0))
-    assert err["same_region"] > 0.999 and err["du_max_n"] < 5.0, err
+    assert err["same_region"] > 0.995 and err["du_max_n"] < 5.0, err

@@ -10,20 +10,25 @@ from ecu.explicit import artifact, packed
 
 
 def packing_error(law: artifact.Law, x: np.ndarray) -> dict[str, float]:
-    """Fraction of points in the same region, and the largest output difference (N) there."""
+    """Fraction of points in the same region, and the largest output difference (N) at the points
+    in the same region and at all points where both give an output."""
     pk = packed.pack(law)
     u, part, reg, _ = pk.evaluate_batch(x)
     same = np.zeros(len(x), dtype=bool)
-    du = np.zeros(len(x))
+    du_same, du_all = [0.0], [0.0]
     for i, xi in enumerate(x):
         ref = law.evaluate(xi)
         stored = int(pk.part_region_start[part[i]]) + int(reg[i]) if reg[i] >= 0 else -1
         same[i] = ref.partition == part[i] and ref.region == (pk.region_source[stored] if stored >= 0 else -1)
-        if same[i] and ref.u is not None:
-            du[i] = np.max(np.abs(ref.u - u[i]))
+        if ref.u is not None and stored >= 0:
+            du = float(np.max(np.abs(ref.u - u[i])))
+            du_all.append(du)
+            if same[i]:
+                du_same.append(du)
     return {
         "same_region": float(same.mean()),
-        "du_max_n": float(du.max()),
+        "du_same_max_n": max(du_same),
+        "du_max_n": max(du_all),
         "no_output": int(np.isnan(u[:, 0]).sum()),
     }
 
@@ -33,7 +38,7 @@ def test_random_law_packs_without_losing_points():
     err = packing_error(law, random_points(law, 20_000, seed=1))
     assert err["no_output"] == 0  # the regions still tile every partition
     assert err["same_region"] > 0.999  # only points within ~1e-4 of a face may change region
-    assert err["du_max_n"] < 1e-3 * np.max(np.abs(law.u_lo))
+    assert err["du_same_max_n"] < 1e-3 * np.max(np.abs(law.u_lo))
 
 
 def test_shared_faces_are_stored_once_and_zero_rows_once():
