@@ -15,7 +15,10 @@ whatever the units of the parameter (the speed axis is a hundred times wider tha
   over the box, less than ``FACE_TOL / Q``: no point of a region is lost to rounding. Faces
   that two neighbouring regions share with opposite orientation, equal to within
   ``MERGE_TOL`` after rounding, are stored once (tolerance-based face merging): the two
-  regions then meet on the very same stored plane.
+  regions then meet on the very same stored plane. Merging moves the absorbed face by up to
+  ``8 MERGE_TOL / Q`` (7e-4 of a half-width); where it meets a third region a sliver that
+  narrow may open, and a point there gets no output (the previous control). On the committed
+  law the tables have exactly the artifact's holes (21 of 40,000 random points in both).
 - An output row ``u_j = f . xi + g`` is stored as int16 ``q`` with a power-of-two exponent
   ``e`` (int8): ``u_j = (sum q_i xi_i + q_g) * 2^e``; the exponent gives each row the full
   16 bits (error <= 2^-15 of the row's largest coefficient per term). Rows whose value stays

@@ -71,3 +71,4 @@ def test_packed_tables_reproduce_the_committed_law(law):
 
     err = packing_error(law, random_points(law, 5000, seed=13, widen=0.0))
     assert err["same_region"] > 0.995 and err["du_max_n"] < 5.0, err
+    assert err["no_output"] <= err["artifact_no_output"], err  # the packing opens no hole of its own

@@ -16,8 +16,10 @@ def packing_error(law: artifact.Law, x: np.ndarray) -> dict[str, float]:
     u, part, reg, _ = pk.evaluate_batch(x)
     same = np.zeros(len(x), dtype=bool)
     du_same, du_all = [0.0], [0.0]
+    holes = 0
     for i, xi in enumerate(x):
         ref = law.evaluate(xi)
+        holes += ref.u is None
         stored = int(pk.part_region_start[part[i]]) + int(reg[i]) if reg[i] >= 0 else -1
         same[i] = ref.partition == part[i] and ref.region == (pk.region_source[stored] if stored >= 0 else -1)
         if ref.u is not None and stored >= 0:
@@ -30,6 +32,7 @@ def packing_error(law: artifact.Law, x: np.ndarray) -> dict[str, float]:
         "du_same_max_n": max(du_same),
         "du_max_n": max(du_all),
         "no_output": int(np.isnan(u[:, 0]).sum()),
+        "artifact_no_output": holes,
     }
 
 
