@@ -246,7 +246,11 @@ def check_run(
 ) -> RunCheck:
     invalid = {k.value: 0 for k in RejectKind}
     decoded = []
-    for f in frames:
+    # Judge the frames in the order they were sent: the receive timestamp is taken when a frame
+    # is queued, but vcan delivers each CPU's queue on its own, so a sender that moves between
+    # CPUs can be received out of order (seen in a 2-CPU guest whose realtime nodes starved one
+    # CPU's queue for 0.2 s). On a CAN bus both orders are the same.
+    for f in sorted(frames, key=lambda m: m.timestamp):
         try:
             decoded.append(codec.decode(f))
         except FrameError as exc:

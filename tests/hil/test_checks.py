@@ -135,6 +135,20 @@ def test_counter_break_in_the_recording_is_reported():
     assert not r.passed
 
 
+def test_frames_received_out_of_order_are_judged_in_send_order():
+    """vcan delivers each CPU's receive queue on its own: a sender that moved between CPUs can
+    arrive out of order, with its send-time stamps. Judged in timestamp order, no counter breaks."""
+    frames = synth(mode="realtime")
+    ecu = [i for i, f in enumerate(frames) if f.arbitration_id >= 0x200][40:48]  # two ticks of ECU frames
+    late = [frames[i] for i in ecu]
+    received = [f for i, f in enumerate(frames) if i not in set(ecu)]
+    at = received.index(next(f for f in received if f.timestamp > late[-1].timestamp + 0.2))
+    received[at:at] = late  # queued on a stalled CPU, delivered 0.2 s later
+    assert [f.timestamp for f in received] != sorted(f.timestamp for f in received)
+    r = run_checks(received)
+    assert not any(r.timing.counter_breaks.values()) and r.passed, r.to_json()
+
+
 def test_request_above_p_max_and_pressure_while_inactive_fail():
     r = run_checks(synth(request=lambda k: (200.0, 0, 0, 0) if k == 5 else (0, 0, 0, 0)))
     assert r.pressure.checks["requests_in_range"]["pass"] is False
