@@ -55,7 +55,9 @@ static int enmpc_row_holds(uint32_t ref, const double xi[ENMPC_N_PARAMS])
     return holds;
 }
 
-/** @return 1 if every row of global region @p r holds at xi (rows counted in @p rows_p). */
+/** @return 1 if every row of global region @p r holds at xi (rows counted in @p rows_p).
+ *  Every row of the region is tested, without an early exit: whether a row holds is not
+ *  predictable, and a mispredicted branch per row costs more than the rows it would skip. */
 static int enmpc_region_holds(uint32_t r, const double xi[ENMPC_N_PARAMS], uint32_t *rows_p)
 {
     const uint32_t row_first = (uint32_t)enmpc_region_row_start[r];
@@ -63,10 +65,13 @@ static int enmpc_region_holds(uint32_t r, const double xi[ENMPC_N_PARAMS], uint3
     int inside = 1;
     uint32_t k = 0u;
 
-    while ((inside != 0) && (k < ENMPC_ROWS_PER_REGION_MAX) && ((row_first + k) < row_last)
-           && ((row_first + k) < ENMPC_N_ROW_REFS)) {
+    while ((k < ENMPC_ROWS_PER_REGION_MAX) && ((row_first + k) < row_last) && ((row_first + k) < ENMPC_N_ROW_REFS)) {
         *rows_p += 1u;
-        inside = enmpc_row_holds((uint32_t)enmpc_row_ref[row_first + k], xi);
+        if (enmpc_row_holds((uint32_t)enmpc_row_ref[row_first + k], xi) == 0) {
+            inside = 0;
+        } else {
+            /* this row holds */
+        }
         k++;
     }
     return inside;
