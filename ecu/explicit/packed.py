@@ -219,9 +219,7 @@ class PackedLaw:
     def _outside(self, refs: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """(points, refs): is each point outside each (possibly negated) face, slack included."""
         f = self.face[refs >> 1].astype(float)
-        dot = ((f[:, 0] * xi[:, None, 0] + f[:, 1] * xi[:, None, 1]) + f[:, 2] * xi[:, None, 2]) + f[
-            :, 3
-        ] * xi[:, None, 3]
+        dot = _dot(f[None, :, :], xi[:, None, :])
         b = 4.0 * f[:, 4]
         neg = (refs & 1).astype(bool)
         return np.where(neg, (-dot) > ((-b) + FACE_TOL), dot > (b + FACE_TOL))
@@ -259,11 +257,8 @@ class PackedLaw:
             if k.size == 0:
                 break
             f = self.face[self.tree_face[node[k]].astype(np.int64)].astype(float)
-            x = xi[k]
-            dot = ((f[:, 0] * x[:, 0] + f[:, 1] * x[:, 1]) + f[:, 2] * x[:, 2]) + f[:, 3] * x[:, 3]
-            nxt = np.where(dot <= 4.0 * f[:, 4], self.tree_lo[node[k]], self.tree_hi[node[k]]).astype(
-                np.int64
-            )
+            lo = _dot(f, xi[k]) <= 4.0 * f[:, 4]
+            nxt = np.where(lo, self.tree_lo[node[k]], self.tree_hi[node[k]]).astype(np.int64)
             done = nxt < 0
             leaf[k[done]] = ~nxt[done]
             node[k[~done]] = nxt[~done]
@@ -273,11 +268,12 @@ class PackedLaw:
         rows = self.law_rows[laws].astype(np.int64)  # (n, 4)
         q = self.urow[rows].astype(float)  # (n, 4, 5)
         e = self.urow_exp[rows].astype(np.int64)
-        x = xi[:, None, :]
-        dot = (
-            ((q[..., 0] * x[..., 0] + q[..., 1] * x[..., 1]) + q[..., 2] * x[..., 2]) + q[..., 3] * x[..., 3]
-        ) + q[..., 4]
-        return np.ldexp(dot, e)
+        return np.ldexp(_dot(q, xi[:, None, :]) + q[..., 4], e)
+
+
+def _dot(c: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """sum c_i x_i over the first four entries of the last axis, left to right (as the C sums)."""
+    return ((c[..., 0] * x[..., 0] + c[..., 1] * x[..., 1]) + c[..., 2] * x[..., 2]) + c[..., 3] * x[..., 3]
 
 
 # ---------------------------------------------------------------------- packing
