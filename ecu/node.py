@@ -65,6 +65,18 @@ NO_PARTITION, NO_REGION = 1023, 16383
 SIDESLIP_VALID = 1
 
 
+def plausibility_monitor(config: NodeConfig) -> PlausibilityMonitor:
+    """The ECU's plausibility monitor, with the vehicle data of the node's estimator settings."""
+    return PlausibilityMonitor(
+        config.plausibility,
+        track_m=config.estimator.track_m,
+        wheel_radius_m=config.estimator.wheel_radius_m,
+        steering_ratio=config.estimator.steering_ratio,
+        period_s=config.period_s,
+        recovery_cycles=config.supervision.recovery_cycles,
+    )
+
+
 def required_messages(config: NodeConfig) -> tuple[str, ...]:
     """The sensor messages whose timeout puts the ECU in degraded mode."""
     base = SENSOR_MESSAGES[:4]
@@ -215,14 +227,7 @@ class EcuNode:
         self.clock_queue: queue.Queue[tuple[int, float]] = queue.Queue()
         self.rx = RxSupervisor(self.codec, clock_queue=self.clock_queue)
         self.estimator = Estimator(config.estimator, config.period_s)
-        self.plausibility = PlausibilityMonitor(
-            config.plausibility,
-            track_m=config.estimator.track_m,
-            wheel_radius_m=config.estimator.wheel_radius_m,
-            steering_ratio=config.estimator.steering_ratio,
-            period_s=config.period_s,
-            recovery_cycles=config.supervision.recovery_cycles,
-        )
+        self.plausibility = plausibility_monitor(config)
         self.notifier: can.Notifier | None = None
         self.run_index = 0
         self.reset()

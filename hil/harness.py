@@ -63,6 +63,11 @@ class HarnessError(LoopUnavailable):
     A :class:`hil.series.LoopUnavailable`, so ``brakehil series`` reports it as a clean error."""
 
 
+def node_argv(spec: BusSpec, mode: str, rt_priority: int) -> list[str]:
+    """The options every node process gets from a harness: bus, schedule, stdio control, priority."""
+    return [*spec.cli_args(), "--mode", mode, "--control", "stdio", "--rt-priority", str(rt_priority)]
+
+
 class NodeProcess:
     """A node (``brakehil plant``/``ecu``) as a child process, commanded with JSON lines."""
 
@@ -239,15 +244,7 @@ class BusLoop:
             return self
         self.work_dir.mkdir(parents=True, exist_ok=True)
         plant_config, plant_node_config, ecu_config, controller_config = self._paths
-        common = [
-            *self.spec.cli_args(),
-            "--mode",
-            self.mode,
-            "--control",
-            "stdio",
-            "--rt-priority",
-            str(self.rt_priority),
-        ]
+        common = node_argv(self.spec, self.mode, self.rt_priority)
         self.rec_bus = open_bus(self.spec)
         self.tx_bus = open_bus(self.spec)
         self.memory = MemoryRecorder()

@@ -59,7 +59,7 @@ from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
 from hil import settings
 from hil.faults.injector import Fault, GatewayProcess, InjectionLog, big_receive_buffer, flood, frame_bits
-from hil.harness import REALTIME_PRIORITY, HarnessError, MemoryRecorder, NodeProcess
+from hil.harness import REALTIME_PRIORITY, HarnessError, MemoryRecorder, NodeProcess, node_argv
 from hil.r13h import SwdProfile
 from plant.node import DEFAULT_PATH as PLANT_NODE_CONFIG
 from plant.node import PlantNodeConfig
@@ -274,15 +274,7 @@ class FaultLoop:
 
     # -- processes ------------------------------------------------------------------------
     def _common(self, spec: BusSpec) -> list[str]:
-        return [
-            *spec.cli_args(),
-            "--mode",
-            self.mode,
-            "--control",
-            "stdio",
-            "--rt-priority",
-            str(self.rt_priority),
-        ]
+        return node_argv(spec, self.mode, self.rt_priority)
 
     def _start_ecu(self) -> NodeProcess:
         self._restarts += 1

@@ -19,6 +19,7 @@ import numpy as np
 from dbc.codec import Codec
 from ecu.estimator import Estimator
 from ecu.interface import BrakeRequest, Controller, SensorData
+from ecu.node import plausibility_monitor
 from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
 from ecu.plausibility import DEG, PlausibilityFlags, PlausibilityMonitor
@@ -38,14 +39,7 @@ PLANT = settings.load(PlantParams, PLANT_CONFIG)
 
 
 def monitor(config: NodeConfig = NODE) -> PlausibilityMonitor:
-    return PlausibilityMonitor(
-        config.plausibility,
-        track_m=config.estimator.track_m,
-        wheel_radius_m=config.estimator.wheel_radius_m,
-        steering_ratio=config.estimator.steering_ratio,
-        period_s=config.period_s,
-        recovery_cycles=config.supervision.recovery_cycles,
-    )
+    return plausibility_monitor(config)
 
 
 @dataclass
