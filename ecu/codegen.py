@@ -1,22 +1,23 @@
 """C export of the explicit law: ``firmware_c/generated/enmpc_law_data.{c,h}`` from a law artifact.
 
-The generated files are a pure function of the artifact and the layer 2 search mode
-(no dates, no absolute paths), so they are committed and a test checks that they
-are up to date. The evaluator in ``firmware_c/src`` only ever indexes these
+The generated files are a pure function of the artifact and the layer 2 layout
+(``--search``, ``--tree-rows``; no dates, no absolute paths), so they are committed and a
+test checks that they are up to date. The evaluator in ``firmware_c/src`` only ever indexes these
 tables within the bounds written here, so the artifact is checked structurally
 before anything is emitted: a malformed tree or an index out of range is refused
 with a message naming the key, never turned into C that could read out of bounds.
 
 The tables are those of :mod:`ecu.explicit.packed` (16-bit, in partition-normalised
 coordinates; read its docstring), written as ``const`` C arrays named ``enmpc_<table>``, each
-integer table in the smallest type that holds it. ``--search tree`` adds the layer 2 search
-trees (a lower worst case at many times the memory); the default is the sequential search.
+integer table in the smallest type that holds it. By default (``--search tree``) a partition
+whose sequential search would evaluate more than ``--tree-rows`` half-planes gets a layer 2
+search tree split to that budget; ``--search sequential`` gives the smallest tables.
 
 Worst-case operation count: the k-d tree descent visits at most ``depth_max`` nodes
 (one comparison each); in a partition searched sequentially at most the sum of its
-regions' rows are evaluated (every region rejected only at its last row, the match
-found in the last one); in a partition with a search tree, the tree's depth plus all
-rows of the largest leaf's candidates; then one affine law (16 multiply-adds + 4 adds).
+regions' rows are evaluated (every region tested in full, the match found in the last
+one); in a partition with a search tree, the largest over its leaves of the leaf's depth
+plus all rows of its candidates; then one affine law (16 multiply-adds + 4 adds).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ N_PARAMS = 4
 N_OUTPUTS = 4
 CONTROLLER_KEYS = artifact.CONTROLLER_KEYS  # the artifact format owns the list
 SEARCH_MODES = packed.SEARCH_MODES
+DEFAULT_SEARCH = packed.DEFAULT_SEARCH
 FLOPS_PER_NODE = 1  # one comparison
 FLOPS_PER_ROW = 8  # 4 multiplies, 3 adds, 1 comparison
 FLOPS_LAW = 44  # 4 x (4 multiplies + 4 adds) + 4 saturation comparisons + xi (4 + 4)
@@ -233,7 +235,11 @@ def u_tolerance(law: dict) -> float:
 
 
 def generate(
-    law: artifact.Law | dict, *, source: str = "law.json", search: str = "sequential"
+    law: artifact.Law | dict,
+    *,
+    source: str = "law.json",
+    search: str = DEFAULT_SEARCH,
+    tree_rows: int = packed.TREE_ROWS,
 ) -> GeneratedLaw:
     """Build the C tables for ``law`` (a validated :class:`artifact.Law`, or its mapping).
 
@@ -245,6 +251,8 @@ def generate(
         law = law_mapping(law)
     if search not in SEARCH_MODES:
         raise CodegenError(f"search must be one of {list(SEARCH_MODES)}, got {search!r}")
+    if isinstance(tree_rows, bool) or not isinstance(tree_rows, int) or tree_rows < 0:
+        raise CodegenError(f"tree_rows must be an integer >= 0, got {tree_rows!r}")
     c = _Checker(source)
     _check_law(c, law)
     law_hash = str(c.get(law, "law_hash", ""))
@@ -318,7 +326,7 @@ def generate(
             law_obj = artifact.from_mapping(law, source)
         except artifact.LawError as exc:
             raise CodegenError(str(exc)) from None
-    pk = packed.pack(law_obj, search=search)
+    pk = packed.pack(law_obj, search=search, tree_rows=tree_rows)
     o = pk.ops
     ops = OperationCount(
         depth_max=depth_max,
@@ -327,13 +335,14 @@ def generate(
         regions_per_partition_max=o.regions_per_partition_max,
         flops_worst=depth_max * FLOPS_PER_NODE + o.rows_worst * FLOPS_PER_ROW + FLOPS_LAW,
     )
-    n_nodes, n_part, n_reg = len(pk.tree_axis), len(pk.part_c), len(pk.region_law)
+    n_nodes, n_part, n_reg = len(pk.tree_axis), len(pk.part_c), len(pk.region_urow)
     n_trees = int(np.sum(pk.part_tree_root >= 0))
+    n_laws = len({tuple(int(k) for k in row) for row in pk.region_urow})
     n_leaves = len(pk.leaf_start) - 1
 
     stats_comment = (
         f" *   nodes {n_nodes}, partitions {n_part}, regions {n_reg}, faces {len(pk.face)} distinct\n"
-        f" *   ({len(pk.row_ref)} row references), affine laws {len(pk.law_rows)} distinct "
+        f" *   ({len(pk.row_ref)} row references), affine laws {n_laws} distinct "
         f"({len(pk.urow)} distinct output rows)\n"
         f" *   layer 2: search tree in {n_trees} partitions ({len(pk.tree_face) if n_trees else 0} nodes, "
         f"{n_leaves} leaves), sequential in {n_part - n_trees}\n"
@@ -363,7 +372,7 @@ def generate(
         ("N_REGIONS", f"{n_reg}u"),
         ("N_FACES", f"{len(pk.face)}u"),
         ("N_ROW_REFS", f"{len(pk.row_ref)}u"),
-        ("N_LAWS", f"{len(pk.law_rows)}u"),
+        ("N_LAWS", f"{n_laws}u"),
         ("N_UROWS", f"{len(pk.urow)}u"),
         ("DEPTH_MAX", f"{ops.depth_max}u"),
         ("ROWS_WORST", f"{ops.rows_worst}u"),
@@ -397,9 +406,8 @@ def generate(
         ("part_region_start", "[ENMPC_N_PARTITIONS + 1u]", "first region of each partition"),
         ("region_row_start", "[ENMPC_N_REGIONS + 1u]", "first row reference of each region"),
         ("row_ref", "[ENMPC_N_ROW_REFS]", "(face << 1) | negate"),
-        ("region_law", "[ENMPC_N_REGIONS]", "affine law of each region"),
+        ("region_urow", "[ENMPC_N_REGIONS][ENMPC_N_OUTPUTS]", "output rows of each region's affine law"),
         ("face", "[ENMPC_N_FACES][ENMPC_N_PARAMS + 1u]", "faces sum A_i xi_i <= 4 B: A, B"),
-        ("law_rows", "[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]", "output rows of each law"),
         ("urow", "[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]", "output rows u = (q . xi + q_g) 2^e: q, q_g"),
         ("urow_exp", "[ENMPC_N_UROWS]", "exponent e of each output row"),
         ("part_tree_root", "[ENMPC_N_PARTITIONS]", "search tree root, -1: sequential"),
@@ -445,7 +453,7 @@ def generate(
         n_regions=n_reg,
         n_halfplanes=len(pk.face),
         n_row_refs=len(pk.row_ref),
-        n_laws=len(pk.law_rows),
+        n_laws=n_laws,
         table_bytes=pk.table_bytes,
         search=search,
     )
@@ -482,13 +490,15 @@ def _array(ctype: str, name: str, dims: str, values: np.ndarray) -> str:
     return f"const {ctype} {name}{dims} = {{\n{body}\n}};\n\n"
 
 
-def generate_file(law_path: Path, *, search: str = "sequential") -> GeneratedLaw:
+def generate_file(
+    law_path: Path, *, search: str = DEFAULT_SEARCH, tree_rows: int = packed.TREE_ROWS
+) -> GeneratedLaw:
     """Load (and validate) the artifact at ``law_path`` and export it."""
     try:
         law = artifact.load(law_path)
     except artifact.LawError as exc:
         raise CodegenError(str(exc)) from None
-    return generate(law, source=_display(law_path), search=search)
+    return generate(law, source=_display(law_path), search=search, tree_rows=tree_rows)
 
 
 def _display(path: Path) -> str:
@@ -509,9 +519,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--search",
         choices=SEARCH_MODES,
-        default="sequential",
-        help="layer 2: sequential search (default, compact) or search trees where they beat it "
-        "(a lower worst case at many times the memory)",
+        default=DEFAULT_SEARCH,
+        help="layer 2: search trees in the partitions whose sequential search is longer than "
+        "--tree-rows (default), or the sequential search everywhere (the smallest tables)",
+    )
+    parser.add_argument(
+        "--tree-rows",
+        type=int,
+        default=packed.TREE_ROWS,
+        metavar="N",
+        help=f"with --search tree: the half-planes (tree tests included) one search may evaluate; "
+        f"a larger partition gets a tree, split until each leaf is within N "
+        f"(default {packed.TREE_ROWS}; 0: split as far as the faces allow)",
     )
     parser.add_argument(
         "--check", action="store_true", help="write nothing; exit 1 if the files in --out are not up to date"
@@ -521,7 +540,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate (or check) the files; print the summary with the worst-case operation count."""
-    gen = generate_file(args.law, search=args.search)
+    if args.tree_rows < 0:
+        raise CodegenError(f"--tree-rows must be >= 0, got {args.tree_rows}")
+    gen = generate_file(args.law, search=args.search, tree_rows=args.tree_rows)
     if args.check:
         if not gen.is_current(args.out):
             print(

@@ -25,12 +25,13 @@ whatever the units of the parameter (the speed axis is a hundred times wider tha
   within ``ZERO_N`` of 0 over the whole box (a wheel that does not brake) become exact zeros,
   and equal rows are stored once.
 - Layer 2: the regions of a partition are searched in stored order (``search="sequential"``,
-  the compact form), or, with ``search="tree"``, partitions whose sequential search would
-  evaluate more than ``tree_rows`` half-planes get a binary search tree over their stored faces
-  (Tondel, Johansen and Bemporad 2003) where it beats the sequential search; its leaves list
-  the candidate regions in stored order.
-  The tree bounds the worst case far lower, at many times the memory: the faces of an mp-QP
-  partition cut through most of its regions, so each region is listed in many leaves.
+  the compact form), or, with ``search="tree"`` (the default), partitions whose sequential
+  search would evaluate more than ``tree_rows`` half-planes get a binary search tree over their
+  stored faces (Tondel, Johansen and Bemporad 2003), split until every leaf's tests plus its
+  candidates' rows are within ``tree_rows``; a leaf lists its candidate regions in stored order.
+  Splitting further costs memory fast: the faces of an mp-QP partition cut through most of its
+  regions, so each region is listed in many leaves (``tree_rows=0``, trees down to single
+  regions, takes many times the sequential tables).
 
 Regions are stored largest first within their partition (the sequential search then finds the
 likely ones first; ``region_source`` maps a stored region back to the artifact's index). The
@@ -57,7 +58,15 @@ FACE_TOL = 8.0  # membership slack, in units of 1/Q of the normalised face (2.4e
 MERGE_TOL = 3  # faces whose int16 rows differ by at most this are one face
 ZERO_N = 0.5  # an output row within this many newtons of 0 over its box is stored as 0
 SEARCH_MODES = ("sequential", "tree")
-TREE_ROWS = 0  # with search="tree": partitions whose sequential search has more rows get a tree
+DEFAULT_SEARCH = "tree"
+# With search="tree": the layer 2 work aimed at, in evaluated half-planes (tree tests included). A
+# partition whose sequential search has more rows gets a tree, split until every leaf's tests
+# plus its candidates' rows are within it (or no face divides a leaf any further).
+TREE_ROWS = 250
+# A split is chosen to minimise the larger side's rows plus this share of both sides' rows: the
+# regions a face cuts are listed on both sides, and 0.5 halves those copies against a purely
+# balanced split at the same depth.
+TREE_SHARE_WEIGHT = 0.5
 TREE_DEPTH_LIMIT = 24  # a search tree is never deeper (a fixed loop bound in the C)
 # A region goes to each side of a search-tree plane it extends beyond by more than this (units
 # of 1/Q, above the numerical error of its vertices).
@@ -101,10 +110,9 @@ class PackedLaw:
     # regions
     region_row_start: np.ndarray  # (R + 1,) into row_ref
     row_ref: np.ndarray  # (face << 1) | negate
-    region_law: np.ndarray  # (R,) into law_rows
+    region_urow: np.ndarray  # (R, 4): the region's output rows, into urow
     region_source: np.ndarray  # (R,) the region's index in its partition in the artifact (not stored)
     face: np.ndarray  # (H, 5) int16: A (4), B
-    law_rows: np.ndarray  # (L, 4) into urow
     urow: np.ndarray  # (K, 5) int16: q (4), q_g
     urow_exp: np.ndarray  # (K,) int8
     # layer 2 search trees
@@ -133,9 +141,8 @@ class PackedLaw:
                 "part_region_start",
                 "region_row_start",
                 "row_ref",
-                "region_law",
+                "region_urow",
                 "face",
-                "law_rows",
                 "urow",
                 "urow_exp",
                 "part_tree_root",
@@ -193,7 +200,7 @@ class PackedLaw:
             ok = sel[reg[sel] >= 0]
             if ok.size:
                 first = int(self.part_region_start[p])
-                u[ok] = self._affine(self.region_law[first + reg[ok]], xi[reg[sel] >= 0])
+                u[ok] = self._affine(first + reg[ok], xi[reg[sel] >= 0])
         flags[finite & (reg < 0)] |= artifact.FLAG_NO_REGION
         m = mirrored & (reg >= 0)
         u[m] = u[m][:, list(self.swap)]
@@ -264,8 +271,8 @@ class PackedLaw:
             node[k[~done]] = nxt[~done]
         return leaf
 
-    def _affine(self, laws: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        rows = self.law_rows[laws].astype(np.int64)  # (n, 4)
+    def _affine(self, regions: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        rows = self.region_urow[regions].astype(np.int64)  # (n, 4)
         q = self.urow[rows].astype(float)  # (n, 4, 5)
         e = self.urow_exp[rows].astype(np.int64)
         return np.ldexp(_dot(q, xi[:, None, :]) + q[..., 4], e)
@@ -279,10 +286,12 @@ def _dot(c: np.ndarray, x: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------- packing
 
 
-def pack(law: artifact.Law, *, search: str = "sequential", tree_rows: int = TREE_ROWS) -> PackedLaw:
+def pack(law: artifact.Law, *, search: str = DEFAULT_SEARCH, tree_rows: int = TREE_ROWS) -> PackedLaw:
     """The firmware tables for ``law`` (deterministic: same law, same tables)."""
     if search not in SEARCH_MODES:
         raise ValueError(f"search must be one of {list(SEARCH_MODES)}, got {search!r}")
+    if tree_rows < 0:
+        raise ValueError(f"tree_rows must be >= 0, got {tree_rows}")
     sym = law.symmetry
     half_lo = np.array(law.explored_lo)
     part_c = np.zeros((len(law.partitions), NP), dtype=np.float32)
@@ -291,11 +300,9 @@ def pack(law: artifact.Law, *, search: str = "sequential", tree_rows: int = TREE
     refs: list[int] = []  # (raw face << 1) | negate
     face_part: list[int] = []
     region_row_start, part_region_start = [0], [0]
-    law_key: dict[tuple[int, ...], int] = {}
     urow_key: dict[tuple[int, ...], int] = {}
     urows: list[tuple[int, ...]] = []
-    law_rows: list[tuple[int, ...]] = []
-    region_law: list[int] = []
+    region_urow: list[list[int]] = []
     region_source: list[int] = []
     for p, part in enumerate(law.partitions):
         lo, hi = np.array(part.lo), np.array(part.hi)
@@ -327,12 +334,8 @@ def pack(law: artifact.Law, *, search: str = "sequential", tree_rows: int = TREE
             for j in range(NU):
                 fn, gn = reg.F[j] / s, reg.F[j] @ c + reg.g[j]
                 rows.append(_urow(urow_key, urows, fn, gn))
-            key = tuple(rows)
-            if key not in law_key:
-                law_key[key] = len(law_rows)
-                law_rows.append(key)
-            region_law.append(law_key[key])
-        part_region_start.append(len(region_law))
+            region_urow.append(rows)
+        part_region_start.append(len(region_urow))
 
     face_of, face_table = _merge_faces(faces, face_part)
     row_ref = np.array([(int(face_of[r >> 1]) << 1) | (r & 1) for r in refs], dtype=np.int64)
@@ -348,7 +351,7 @@ def pack(law: artifact.Law, *, search: str = "sequential", tree_rows: int = TREE
         seq = sum(len(r) for r in region_rows)
         found = None
         if search == "tree" and seq > tree_rows:
-            found = trees.build(region_rows, face_table)
+            found = trees.build(region_rows, face_table, tree_rows)
         if found is None:
             rows_worst, cands_max = max(rows_worst, seq), max(cands_max, r1 - r0)
         else:
@@ -360,7 +363,7 @@ def pack(law: artifact.Law, *, search: str = "sequential", tree_rows: int = TREE
         depth_max=t.depth_max() + 1,
         rows_worst=rows_worst,
         rows_per_region_max=max(
-            region_row_start[r + 1] - region_row_start[r] for r in range(len(region_law))
+            region_row_start[r + 1] - region_row_start[r] for r in range(len(region_urow))
         ),
         regions_per_partition_max=max(len(p.regions) for p in law.partitions),
         candidates_max=cands_max,
@@ -385,10 +388,9 @@ def pack(law: artifact.Law, *, search: str = "sequential", tree_rows: int = TREE
         part_region_start=_smallest(part_region_start),
         region_row_start=_smallest(region_row_start),
         row_ref=_smallest(row_ref),
-        region_law=_smallest(region_law),
+        region_urow=_smallest(region_urow),
         region_source=np.array(region_source, dtype=np.int64),
         face=face_table.astype(np.int16),
-        law_rows=_smallest(law_rows or [(0,) * NU]),
         urow=np.array([r[:5] for r in urows], dtype=np.int16).reshape(-1, NP + 1),
         urow_exp=np.array([r[5] for r in urows], dtype=np.int8),
         part_tree_root=_smallest(part_tree_root),
@@ -522,23 +524,27 @@ class _TreeTable:
         self.cand: list[int] = []
         self.depth = 0
 
-    def build(self, region_rows: list[np.ndarray], face_table: np.ndarray) -> tuple[int, int, int] | None:
+    def build(
+        self, region_rows: list[np.ndarray], face_table: np.ndarray, budget: int
+    ) -> tuple[int, int, int] | None:
         """Add one partition's tree: (root node, worst-case rows, most candidates), or None (and
         nothing added) when it would not beat the sequential search.
 
-        A node tests a stored face without slack (``sum A_i xi_i <= 4 B`` goes to ``lo``); a region
-        goes to each side it extends into by more than ``TREE_MARGIN``, judged by the vertices of the
-        region as stored (rounded, merged faces; a region whose vertices cannot be computed goes to
-        both). A point inside a stored region reaches a leaf that lists it, or one whose region
-        across the tested face holds it (it is then within ``TREE_MARGIN`` of that face); only a
-        point in a sliver that rounding opened between stored regions (where faces that met in one
-        edge no longer do, a few 1e-4 of a half-width wide) can reach a leaf without a region that
-        holds it, and gets no output (the previous control).
+        A leaf is split while its tests plus its candidates' rows exceed ``budget`` (0: until no
+        face divides it). A node tests a stored face without slack (``sum A_i xi_i <= 4 B`` goes to
+        ``lo``); a region goes to each side it extends into by more than ``TREE_MARGIN``, judged by
+        the vertices of the region as stored (rounded, merged faces; a region whose vertices cannot
+        be computed goes to both). A point inside a stored region reaches a leaf that lists it, or
+        one whose region across the tested face holds it (it is then within ``TREE_MARGIN`` of that
+        face); only a point in a sliver that rounding opened between stored regions (where faces
+        that met in one edge no longer do, a few 1e-4 of a half-width wide) can reach a leaf
+        without a region that holds it, and gets no output (the previous control).
         """
         n = len(region_rows)
-        seq_worst = sum(len(r) for r in region_rows)
+        nrows = np.array([len(r) for r in region_rows], dtype=np.int64)
+        seq_worst = int(nrows.sum())
         faces = sorted({int(ref) >> 1 for refs in region_rows for ref in refs})
-        if n < 3 or not faces:
+        if n < 2 or not faces:
             return None
         planes = face_table[faces].astype(float)
         lo_side = np.ones((len(faces), n), dtype=bool)
@@ -554,7 +560,6 @@ class _TreeTable:
             flat = ~below & ~above  # in the plane: both sides
             lo_side[:, r] = below | flat
             hi_side[:, r] = above | flat
-        nrows = np.array([len(r) for r in region_rows])
         face_l: list[int] = []
         lo_l: list[int] = []
         hi_l: list[int] = []
@@ -563,17 +568,20 @@ class _TreeTable:
         stack = [(np.arange(n), 0, -1, 0)]  # candidates, depth, parent, side (0 lo, 1 hi)
         while stack:
             cand, depth, parent, side = stack.pop()
+            total = int(nrows[cand].sum())
             best = None
-            if len(cand) > 1 and depth < TREE_DEPTH_LIMIT:
-                nl = lo_side[:, cand].sum(axis=1)
-                nr = hi_side[:, cand].sum(axis=1)
-                k = int(np.argmin(np.maximum(nl, nr) * (4 * n) + (nl + nr)))
-                if max(nl[k], nr[k]) < len(cand):
+            if len(cand) > 1 and depth + total > budget and depth < TREE_DEPTH_LIMIT:
+                rl = lo_side[:, cand].astype(np.int64) @ nrows[cand]
+                rr = hi_side[:, cand].astype(np.int64) @ nrows[cand]
+                larger = np.maximum(rl, rr)
+                score = np.where(larger < total, larger + TREE_SHARE_WEIGHT * (rl + rr), np.inf)
+                k = int(np.argmin(score))
+                if np.isfinite(score[k]):
                     best = k
             if best is None:
                 ref = ~len(leaves)
                 leaves.append(sorted(int(r) for r in cand))
-                worst = max(worst, depth + int(nrows[cand].sum()))
+                worst = max(worst, depth + total)
                 depth_max = max(depth_max, depth)
             else:
                 ref = len(face_l)

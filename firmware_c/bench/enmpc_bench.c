@@ -15,7 +15,8 @@
  * processes; the branch history still differs from call to call because the
  * other points run in between). Prints one JSON object:
  *   n, passes, timer_overhead_ns, p50_ns, p99_ns, max_ns, mean_ns, loop_ns
- *   (tight loop over all points, per call), ops_at_max, ops_worst,
+ *   (tight loop over all points, per call), ops_at_max, index_at_max (the slowest
+ *   point's line, from 0), ops_worst,
  *   ns_per_op, worst_bound_ns, and the op counts seen.
  * An "op" is one unit of variable work: a tree node visited or a half-plane
  * evaluated (everything else -- input checks, clamping, the affine law, layer 3
@@ -124,6 +125,7 @@ int main(int argc, char **argv)
     double slope = 0.0;
     double t_max = -1.0;
     uint32_t ops_at_max = 0u;
+    uint32_t index_at_max = 0u;
     double sink = 0.0;
     double t0;
     double loop_ns;
@@ -193,6 +195,7 @@ int main(int argc, char **argv)
         if (t > t_max) {
             t_max = t;
             ops_at_max = bench_ops[i];
+            index_at_max = i;
         } else {
             /* not the slowest */
         }
@@ -208,10 +211,10 @@ int main(int argc, char **argv)
     qsort(bench_sorted, n, sizeof(bench_sorted[0]), bench_cmp);
     (void)printf("{\"n\": %u, \"passes\": %u, \"timer_overhead_ns\": %.2f, \"p50_ns\": %.2f, \"p99_ns\": %.2f, "
                  "\"max_ns\": %.2f, \"mean_ns\": %.2f, \"loop_ns\": %.2f, \"ops_min\": %u, \"ops_max\": %u, "
-                 "\"ops_at_max\": %u, \"ops_worst\": %u, \"ns_per_op\": %.3f, \"worst_bound_ns\": %.2f, "
+                 "\"ops_at_max\": %u, \"index_at_max\": %u, \"ops_worst\": %u, \"ns_per_op\": %.3f, \"worst_bound_ns\": %.2f, "
                  "\"law_hash\": \"%s\", \"sink\": %.1f}\n",
                  n, passes, overhead, bench_sorted[n / 2u], bench_sorted[(uint32_t)(0.99 * (double)(n - 1u))],
-                 bench_sorted[n - 1u], sum / (double)n, loop_ns, ops_min, ops_max, ops_at_max, ops_worst, slope,
+                 bench_sorted[n - 1u], sum / (double)n, loop_ns, ops_min, ops_max, ops_at_max, index_at_max, ops_worst, slope,
                  t_max + ((ops_worst > ops_at_max) ? ((double)(ops_worst - ops_at_max) * slope) : 0.0),
                  enmpc_law_hash(), sink);
     return 0;

@@ -4,12 +4,12 @@
  * Law artifact config_hash: ca6b73a573ed2664
  *   nodes 253, partitions 127, regions 3624, faces 9444 distinct
  *   (19947 row references), affine laws 3108 distinct (5665 distinct output rows)
- *   layer 2: search tree in 0 partitions (0 nodes, 0 leaves), sequential in 127
+ *   layer 2: search tree in 19 partitions (354 nodes, 373 leaves), sequential in 108
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 13
- *   half-planes evaluated  <= 1875 (<= 49 per region, <= 277 regions)
- *   floating-point ops     <= 15057
- * Table bytes as stored (16-bit faces and laws): 244201
+ *   half-planes evaluated  <= 250 (<= 49 per region, <= 277 regions)
+ *   floating-point ops     <= 2057
+ * Table bytes as stored (16-bit faces and laws): 260771
  */
 #ifndef ENMPC_LAW_DATA_H
 #define ENMPC_LAW_DATA_H
@@ -30,19 +30,19 @@
 #define ENMPC_N_LAWS (3108u)
 #define ENMPC_N_UROWS (5665u)
 #define ENMPC_DEPTH_MAX (13u)
-#define ENMPC_ROWS_WORST (1875u)
+#define ENMPC_ROWS_WORST (250u)
 #define ENMPC_ROWS_PER_REGION_MAX (49u)
 #define ENMPC_REGIONS_PER_PARTITION_MAX (277u)
-#define ENMPC_FLOPS_WORST (15057u)
+#define ENMPC_FLOPS_WORST (2057u)
 #define ENMPC_SYM_AXIS (0)
 #define ENMPC_SYM_NEGATE_MASK (0x0Bu)
 #define ENMPC_U_TOL_N (72.0)
 #define ENMPC_FACE_TOL (8.0)
-#define ENMPC_N_TREE_NODES (1u)
-#define ENMPC_N_LEAVES (0u)
-#define ENMPC_N_LEAF_CANDS (1u)
-#define ENMPC_SEARCH_DEPTH_MAX (1u)
-#define ENMPC_LEAF_CANDS_MAX (277u)
+#define ENMPC_N_TREE_NODES (354u)
+#define ENMPC_N_LEAVES (373u)
+#define ENMPC_N_LEAF_CANDS (8348u)
+#define ENMPC_SEARCH_DEPTH_MAX (17u)
+#define ENMPC_LEAF_CANDS_MAX (47u)
 
 /* Controller constants (from the artifact's "controller" block, SI). */
 #define ENMPC_CTRL_M_KG (1962.0)
@@ -75,17 +75,16 @@ extern const float enmpc_part_s[ENMPC_N_PARTITIONS][ENMPC_N_PARAMS]; /**< 1 / ha
 extern const uint16_t enmpc_part_region_start[ENMPC_N_PARTITIONS + 1u]; /**< first region of each partition */
 extern const uint16_t enmpc_region_row_start[ENMPC_N_REGIONS + 1u]; /**< first row reference of each region */
 extern const uint16_t enmpc_row_ref[ENMPC_N_ROW_REFS]; /**< (face << 1) | negate */
-extern const uint16_t enmpc_region_law[ENMPC_N_REGIONS]; /**< affine law of each region */
+extern const uint16_t enmpc_region_urow[ENMPC_N_REGIONS][ENMPC_N_OUTPUTS]; /**< output rows of each region's affine law */
 extern const int16_t enmpc_face[ENMPC_N_FACES][ENMPC_N_PARAMS + 1u]; /**< faces sum A_i xi_i <= 4 B: A, B */
-extern const uint16_t enmpc_law_rows[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]; /**< output rows of each law */
 extern const int16_t enmpc_urow[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]; /**< output rows u = (q . xi + q_g) 2^e: q, q_g */
 extern const int8_t enmpc_urow_exp[ENMPC_N_UROWS]; /**< exponent e of each output row */
-extern const int8_t enmpc_part_tree_root[ENMPC_N_PARTITIONS]; /**< search tree root, -1: sequential */
-extern const uint8_t enmpc_tree_face[ENMPC_N_TREE_NODES]; /**< face tested: sum A_i xi_i <= 4 B goes to lo */
-extern const int8_t enmpc_tree_lo[ENMPC_N_TREE_NODES]; /**< child node, or ~leaf if < 0 */
-extern const int8_t enmpc_tree_hi[ENMPC_N_TREE_NODES]; /**< child node, or ~leaf if < 0 */
-extern const uint8_t enmpc_leaf_start[ENMPC_N_LEAVES + 1u]; /**< first candidate of each leaf */
-extern const uint8_t enmpc_leaf_cand[ENMPC_N_LEAF_CANDS]; /**< candidate regions (index in the partition) */
+extern const int16_t enmpc_part_tree_root[ENMPC_N_PARTITIONS]; /**< search tree root, -1: sequential */
+extern const uint16_t enmpc_tree_face[ENMPC_N_TREE_NODES]; /**< face tested: sum A_i xi_i <= 4 B goes to lo */
+extern const int16_t enmpc_tree_lo[ENMPC_N_TREE_NODES]; /**< child node, or ~leaf if < 0 */
+extern const int16_t enmpc_tree_hi[ENMPC_N_TREE_NODES]; /**< child node, or ~leaf if < 0 */
+extern const uint16_t enmpc_leaf_start[ENMPC_N_LEAVES + 1u]; /**< first candidate of each leaf */
+extern const uint16_t enmpc_leaf_cand[ENMPC_N_LEAF_CANDS]; /**< candidate regions (index in the partition) */
 extern const double enmpc_box_lo[ENMPC_N_PARAMS]; /**< full parameter box */
 extern const double enmpc_box_hi[ENMPC_N_PARAMS]; /**< full parameter box */
 extern const double enmpc_half_lo[ENMPC_N_PARAMS]; /**< explored half of the box */

@@ -20,16 +20,16 @@ int32_t enmpc_tree_find(const double x[ENMPC_N_PARAMS], uint32_t *nodes_p);
  *  @param x          point in the explored half of the box
  *  @param xi         x in the partition's normalised coordinates (written)
  *  @param rows_p     incremented by the number of half-planes evaluated
- *  @param law_p      index of the region's affine law (written when found)
+ *  @param region_p   global index of the region (written when found), for enmpc_affine_eval()
  *  @return the region index inside the partition, or -1 if none holds x. */
 int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], double xi[ENMPC_N_PARAMS],
-                          uint32_t *rows_p, uint32_t *law_p);
+                          uint32_t *rows_p, uint32_t *region_p);
 
-/** Evaluate affine law @p law at normalised coordinates @p xi.
- *  @param law  law index (must be < ENMPC_N_LAWS)
- *  @param xi   point in the partition's normalised coordinates (from enmpc_region_find())
- *  @param u    result */
-void enmpc_affine_eval(uint32_t law, const double xi[ENMPC_N_PARAMS], double u[ENMPC_N_OUTPUTS]);
+/** Evaluate the affine law of region @p region at normalised coordinates @p xi.
+ *  @param region  global region index from enmpc_region_find() (out of range: u is NaN)
+ *  @param xi      point in the partition's normalised coordinates (from enmpc_region_find())
+ *  @param u       result */
+void enmpc_affine_eval(uint32_t region, const double xi[ENMPC_N_PARAMS], double u[ENMPC_N_OUTPUTS]);
 
 /** @return 1 if every component of @p v (length @p n) is finite, else 0. */
 int enmpc_all_finite(const double *v, uint32_t n);

@@ -135,11 +135,11 @@ static void enmpc_evaluate(const double x_p[ENMPC_N_PARAMS], const double u_prev
     } else {
         double x[ENMPC_N_PARAMS];
         double xi[ENMPC_N_PARAMS] = {0.0, 0.0, 0.0, 0.0};
-        uint32_t law = 0u;
+        uint32_t region = 0u;
         res_p->flags |= enmpc_map_to_half(x_p, x);
         res_p->partition = enmpc_tree_find(x, &res_p->nodes_visited);
         if (res_p->partition >= 0) {
-            res_p->region = enmpc_region_find(res_p->partition, x, xi, &res_p->rows_scanned, &law);
+            res_p->region = enmpc_region_find(res_p->partition, x, xi, &res_p->rows_scanned, &region);
         } else {
             res_p->region = -1;
         }
@@ -150,7 +150,7 @@ static void enmpc_evaluate(const double x_p[ENMPC_N_PARAMS], const double u_prev
             double u_law[ENMPC_N_OUTPUTS];
             double u[ENMPC_N_OUTPUTS];
             uint32_t i;
-            enmpc_affine_eval(law, xi, u_law);
+            enmpc_affine_eval(region, xi, u_law);
             for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
                 if ((res_p->flags & ENMPC_FLAG_MIRRORED) != 0u) {
                     u[i] = u_law[enmpc_sym_swap[i]];

@@ -29,22 +29,20 @@ static double enmpc_face_dot(uint32_t f, const double xi[ENMPC_N_PARAMS])
            + ((double)a_p[3] * xi[3]);
 }
 
-/** Test one row reference at xi. @return 1 if xi is inside the (possibly negated) face, slack included. */
+/** Test one row reference at xi. @return 1 if xi is inside the (possibly negated) face, slack included.
+ *  The orientation is a factor of +-1 (exact), not a branch: it is not predictable. */
 static int enmpc_row_holds(uint32_t ref, const double xi[ENMPC_N_PARAMS])
 {
+    /* the factor of the orientation bit: the face as stored (0) or negated (1) */
+    static const double orientation[2] = {1.0, -1.0};
     const uint32_t f = ref >> 1u;
     int holds = 0;
 
     if (f < ENMPC_N_FACES) {
+        const double sign = orientation[ref & 1u];
         const double dot = enmpc_face_dot(f, xi);
         const double b = 4.0 * (double)enmpc_face[f][ENMPC_N_PARAMS];
-        if ((ref & 1u) != 0u) {
-            if ((-dot) <= ((-b) + ENMPC_FACE_TOL)) {
-                holds = 1;
-            } else {
-                holds = 0;
-            }
-        } else if (dot <= (b + ENMPC_FACE_TOL)) {
+        if ((sign * dot) <= ((sign * b) + ENMPC_FACE_TOL)) {
             holds = 1;
         } else {
             holds = 0;
@@ -61,18 +59,27 @@ static int enmpc_row_holds(uint32_t ref, const double xi[ENMPC_N_PARAMS])
 static int enmpc_region_holds(uint32_t r, const double xi[ENMPC_N_PARAMS], uint32_t *rows_p)
 {
     const uint32_t row_first = (uint32_t)enmpc_region_row_start[r];
-    const uint32_t row_last = (uint32_t)enmpc_region_row_start[r + 1u];
+    uint32_t row_last = (uint32_t)enmpc_region_row_start[r + 1u];
     int inside = 1;
-    uint32_t k = 0u;
+    uint32_t k;
 
-    while ((k < ENMPC_ROWS_PER_REGION_MAX) && ((row_first + k) < row_last) && ((row_first + k) < ENMPC_N_ROW_REFS)) {
-        *rows_p += 1u;
-        if (enmpc_row_holds((uint32_t)enmpc_row_ref[row_first + k], xi) == 0) {
-            inside = 0;
-        } else {
-            /* this row holds */
-        }
-        k++;
+    if (row_last > ENMPC_N_ROW_REFS) {
+        row_last = ENMPC_N_ROW_REFS;
+    } else {
+        /* within the table */
+    }
+    if ((row_last > row_first) && ((row_last - row_first) > ENMPC_ROWS_PER_REGION_MAX)) {
+        row_last = row_first + ENMPC_ROWS_PER_REGION_MAX;
+    } else {
+        /* within the bound */
+    }
+    for (k = row_first; k < row_last; k++) {
+        inside &= enmpc_row_holds((uint32_t)enmpc_row_ref[k], xi);
+    }
+    if (row_last > row_first) {
+        *rows_p += row_last - row_first;
+    } else {
+        /* no rows */
     }
     return inside;
 }
@@ -159,7 +166,7 @@ static int32_t enmpc_search_tree(uint32_t root, uint32_t first, uint32_t last, c
 }
 
 int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], double xi[ENMPC_N_PARAMS],
-                          uint32_t *rows_p, uint32_t *law_p)
+                          uint32_t *rows_p, uint32_t *region_p)
 {
     int32_t found = -1;
 
@@ -178,8 +185,8 @@ int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], dou
         } else {
             r = enmpc_search_sequential(first, last, xi, rows_p);
         }
-        if ((r >= 0) && ((uint32_t)enmpc_region_law[r] < ENMPC_N_LAWS)) {
-            *law_p = (uint32_t)enmpc_region_law[r];
+        if ((r >= 0) && ((uint32_t)r < ENMPC_N_REGIONS)) {
+            *region_p = (uint32_t)r;
             found = r - (int32_t)first;
         } else {
             found = -1;
@@ -190,12 +197,12 @@ int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], dou
     return found;
 }
 
-void enmpc_affine_eval(uint32_t law, const double xi[ENMPC_N_PARAMS], double u[ENMPC_N_OUTPUTS])
+void enmpc_affine_eval(uint32_t region, const double xi[ENMPC_N_PARAMS], double u[ENMPC_N_OUTPUTS])
 {
     uint32_t i;
 
     for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
-        const uint32_t k = (uint32_t)enmpc_law_rows[law][i];
+        const uint32_t k = (region < ENMPC_N_REGIONS) ? (uint32_t)enmpc_region_urow[region][i] : ENMPC_N_UROWS;
         if (k < ENMPC_N_UROWS) {
             const int16_t *q_p = enmpc_urow[k];
             const double dot = (((((double)q_p[0] * xi[0]) + ((double)q_p[1] * xi[1])) + ((double)q_p[2] * xi[2]))

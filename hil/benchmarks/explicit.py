@@ -12,8 +12,9 @@ whole box (widened by 10 % per side, so the clamping path is timed too) for the 
   half-planes the generator's worst-case operation count has beyond that point's, charged at the
   least-squares cost per operation (see ``firmware_c/bench/enmpc_bench.c``); the larger of the
   bounds from the two point sets.
-- ``explicit_tree_*``: the same figures and the table size for the same law built with layer 2
-  search trees (``brakehil codegen --search tree``): the worst case the trees buy, and their memory.
+- ``explicit_seq_*``: the same figures and the table size for the same law built with the
+  sequential layer 2 everywhere (``brakehil codegen --search sequential``): what the search trees
+  of the product build (``--search tree``, the default) buy, and what they cost in memory.
 - ``ctypes_call_us_p50``: one ``enmpc_law_evaluate`` through ctypes from Python (what the ECU
   process pays per tick, arguments prepared); ``firmware_step_us_p50``: the whole
   ``FirmwareController.step`` (references, law, pressures, BrakeRequest).
@@ -124,19 +125,21 @@ def _implicit_ms(cfg: ControllerConfig, points: np.ndarray) -> tuple[float, int]
     return float(np.percentile(warm_ms, 50)), failures
 
 
-def _tree_build(law: artifact.Law, workdir: Path, same: np.ndarray, box: np.ndarray) -> dict[str, object]:
-    """The same law with layer 2 search trees (``brakehil codegen --search tree``), side by side."""
-    gen = codegen.generate(law, search="tree")
-    gen.write(workdir / "tree-gen")
-    _make("bench", workdir / "tree-build", workdir / "tree-gen")
-    a = _native(same, workdir, workdir / "tree-build")
-    b = _native(box, workdir, workdir / "tree-build")
+def _sequential_build(
+    law: artifact.Law, workdir: Path, same: np.ndarray, box: np.ndarray
+) -> dict[str, object]:
+    """The same law with the sequential layer 2 (``brakehil codegen --search sequential``), side by side."""
+    gen = codegen.generate(law, search="sequential")
+    gen.write(workdir / "seq-gen")
+    _make("bench", workdir / "seq-build", workdir / "seq-gen")
+    a = _native(same, workdir, workdir / "seq-build")
+    b = _native(box, workdir, workdir / "seq-build")
     return {
-        "explicit_tree_table_bytes": gen.table_bytes,
-        "explicit_tree_ops_worst": int(a["ops_worst"]),
-        "explicit_tree_eval_ns_p50": a["p50_ns"],
-        "explicit_tree_eval_ns_p99": a["p99_ns"],
-        "explicit_tree_eval_ns_worst_bound": max(a["worst_bound_ns"], b["worst_bound_ns"]),
+        "explicit_seq_table_bytes": gen.table_bytes,
+        "explicit_seq_ops_worst": int(a["ops_worst"]),
+        "explicit_seq_eval_ns_p50": a["p50_ns"],
+        "explicit_seq_eval_ns_p99": a["p99_ns"],
+        "explicit_seq_eval_ns_worst_bound": max(a["worst_bound_ns"], b["worst_bound_ns"]),
     }
 
 
@@ -187,7 +190,7 @@ def measure(law_path: Path, quick: bool) -> dict[str, object]:
         work = Path(tmp)
         a = _native(same, work)
         b = _native(box, work)
-        tree = _tree_build(law, work, same, box)
+        seq = _sequential_build(law, work, same, box)
         mcu = _mcu(work)
     implicit_p50, failures = _implicit_ms(cfg, same[: 30 if quick else 300])
     explicit_p50 = a["p50_ns"]
@@ -214,6 +217,6 @@ def measure(law_path: Path, quick: bool) -> dict[str, object]:
         "speedup_vs_implicit": implicit_p50 * 1e6 / explicit_p50 if explicit_p50 > 0 else None,
         "table_bytes": fw.info["table_bytes"],
         "table_storage_bytes": fw.info["storage_bytes"],
-        **tree,
+        **seq,
         **mcu,
     }

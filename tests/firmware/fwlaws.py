@@ -19,7 +19,7 @@ from scipy.optimize import linprog
 
 from ecu import codegen
 from ecu.config import ControllerConfig
-from ecu.explicit import artifact
+from ecu.explicit import artifact, packed
 from ecu.explicit.synth import controller_constants
 
 REPO = Path(__file__).resolve().parents[2]
@@ -172,10 +172,16 @@ def adversarial_points(law: artifact.Law) -> np.ndarray:
     return np.array(pts, dtype=float)
 
 
-def build(law: artifact.Law, out: Path, target: str = "all", search: str = "sequential") -> Path:
+def build(
+    law: artifact.Law,
+    out: Path,
+    target: str = "all",
+    search: str = codegen.DEFAULT_SEARCH,
+    tree_rows: int = packed.TREE_ROWS,
+) -> Path:
     """Generate the tables for ``law`` into ``out`` and run ``make TARGET``; returns the build directory."""
     gen_dir, build_dir = out / "generated", out / "build"
-    codegen.generate(law, source="test-law", search=search).write(gen_dir)
+    codegen.generate(law, source="test-law", search=search, tree_rows=tree_rows).write(gen_dir)
     subprocess.run(
         ["make", "-s", "-C", str(FIRMWARE_DIR), target, f"GEN_DIR={gen_dir}", f"BUILD_DIR={build_dir}"],
         check=True,

@@ -49,7 +49,7 @@ def test_indices_are_integer_arrays_in_the_smallest_type():
     gen = codegen.generate_file(GOLDEN_LAW)
     for name in ("tree_axis", "tree_left", "tree_right", "tree_leaf"):
         assert re.search(rf"extern const int8_t enmpc_{name}\[", gen.header), name
-    for name in ("part_region_start", "region_row_start", "row_ref", "region_law"):
+    for name in ("part_region_start", "region_row_start", "row_ref", "region_urow"):
         assert re.search(rf"extern const uint8_t enmpc_{name}\[", gen.header), name
     for name in ("face", "urow"):
         assert re.search(rf"extern const int16_t enmpc_{name}\[", gen.header), name
@@ -63,7 +63,7 @@ def test_indices_are_integer_arrays_in_the_smallest_type():
 
 def test_deduplication_and_operation_count():
     law = random_law(seed=5, depth=4, cuts=3)
-    gen = codegen.generate(law)
+    gen = codegen.generate(law, search="sequential")
     rows = [len(r.b) for p in law.partitions for r in p.regions]
     # every cut is shared by the regions on both sides, with opposite orientation: stored once
     assert gen.n_row_refs == sum(rows)
@@ -79,18 +79,41 @@ def test_deduplication_and_operation_count():
 def test_search_trees_cut_the_worst_case():
     """Regions that are the cells of 3 hyperplanes: the tree needs 3 tests + one region's 3 rows."""
     law = random_law(seed=5, depth=4, cuts=3)
-    seq, tree = codegen.generate(law), codegen.generate(law, search="tree")
+    seq, tree = codegen.generate(law, search="sequential"), codegen.generate(law, search="tree", tree_rows=0)
     assert tree.ops.rows_worst == 6 < seq.ops.rows_worst
     assert "search tree in 16 partitions" in tree.header
     assert tree.table_bytes > seq.table_bytes  # the trees cost some memory
 
 
+@pytest.mark.parametrize("tree_rows", [8, 12, 16])
+def test_search_trees_stop_at_the_row_budget(tree_rows):
+    """A partition gets a tree only when its sequential search is longer than the budget, and the
+    tree is split until each leaf's tests plus candidate rows fit it."""
+    law = random_law(seed=5, depth=4, cuts=3)
+    seq = packed.pack(law, search="sequential")
+    pk = packed.pack(law, search="tree", tree_rows=tree_rows)
+    full = packed.pack(law, search="tree", tree_rows=0)
+    for p in range(len(law.partitions)):
+        r0, r1 = int(pk.part_region_start[p]), int(pk.part_region_start[p + 1])
+        seq_rows = int(pk.region_row_start[r1]) - int(pk.region_row_start[r0])
+        assert (pk.part_tree_root[p] >= 0) == (seq_rows > tree_rows) or seq_rows <= tree_rows
+    assert pk.ops.rows_worst <= max(tree_rows, full.ops.rows_worst) < seq.ops.rows_worst
+    assert len(pk.tree_face) <= len(full.tree_face) and len(pk.leaf_cand) <= len(full.leaf_cand)
+
+
+def test_bad_tree_rows_is_refused():
+    with pytest.raises(codegen.CodegenError, match="tree_rows must be an integer >= 0"):
+        codegen.generate(random_law(seed=5, depth=3), tree_rows=-1)
+
+
 @pytest.mark.parametrize("search", ["sequential", "tree"])
 def test_table_bytes_match_the_compiled_tables(tmp_path, search):
     law = random_law(seed=5, depth=3)
-    gen = codegen.generate(law, search=search)
-    fw = Firmware(build(law, tmp_path, search=search) / "libenmpc.so", expected_law_hash=law.law_hash)
-    assert fw.info["table_bytes"] == gen.table_bytes == packed.pack(law, search=search).table_bytes
+    gen = codegen.generate(law, search=search, tree_rows=0)
+    lib = build(law, tmp_path, search=search, tree_rows=0) / "libenmpc.so"
+    fw = Firmware(lib, expected_law_hash=law.law_hash)
+    pk = packed.pack(law, search=search, tree_rows=0)
+    assert fw.info["table_bytes"] == gen.table_bytes == pk.table_bytes
     assert fw.info["storage_bytes"] == 2  # int16 faces and laws
     assert fw.info["n_regions"] == law.n_regions and fw.info["rows_worst"] == gen.ops.rows_worst
 

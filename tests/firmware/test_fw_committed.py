@@ -10,7 +10,7 @@ from fwlaws import FIRMWARE_DIR, adversarial_points, random_points
 from test_fw_eval import compare
 
 from ecu import codegen
-from ecu.explicit import artifact
+from ecu.explicit import artifact, packed
 from ecu.firmware import DEFAULT_LAW, Firmware
 
 pytestmark = pytest.mark.skipif(
@@ -59,8 +59,10 @@ def test_c_equals_python_on_200k_random_points(law, fw):
     assert seen["ok"] > 150_000
 
 
-def test_the_law_is_within_the_size_target(gen):
+def test_the_law_is_within_the_size_target_and_the_row_budget(gen):
+    assert gen.search == "tree"
     assert gen.table_bytes <= 256 * 1024, f"{gen.table_bytes} table bytes (target 256 KiB)"
+    assert gen.ops.rows_worst <= packed.TREE_ROWS, gen.ops
 
 
 def test_packed_tables_reproduce_the_committed_law(law):

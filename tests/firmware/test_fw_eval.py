@@ -13,14 +13,29 @@ from ecu.explicit import artifact, packed
 from ecu.firmware import Firmware, FirmwareError
 
 PY_FLAGS = 0x1F  # the flag bits both evaluators define
+_PACKED: dict[tuple[str, str, int], packed.PackedLaw] = {}
 
 
-def compare(law: artifact.Law, fw: Firmware, x: np.ndarray, search: str = "sequential") -> dict[str, int]:
+def _packed(law: artifact.Law, search: str, tree_rows: int) -> packed.PackedLaw:
+    """packed.pack, once per law and layout (the committed law's search trees take seconds)."""
+    key = (law.law_hash, search, tree_rows)
+    if key not in _PACKED:
+        _PACKED[key] = packed.pack(law, search=search, tree_rows=tree_rows)
+    return _PACKED[key]
+
+
+def compare(
+    law: artifact.Law,
+    fw: Firmware,
+    x: np.ndarray,
+    search: str = packed.DEFAULT_SEARCH,
+    tree_rows: int = packed.TREE_ROWS,
+) -> dict[str, int]:
     """Evaluate the C and the packed tables' Python model at every point; assert agreement."""
     n = len(x)
     u_prev = np.full((n, 4), -123.0)
     c = fw.evaluate_batch(x, u_prev)
-    pk = packed.pack(law, search=search)
+    pk = _packed(law, search, tree_rows)
     py_u, py_part, py_reg, py_flags = pk.evaluate_batch(x)
     raw_u = pk.evaluate_batch(x, saturate=False)[0]
     bad = np.flatnonzero((py_part != c.partition) | (py_reg != c.region))
@@ -102,15 +117,17 @@ def test_single_call_equals_batch(rand_law, rand_law_lib):
         assert list(r.u) == batch.u[i].tolist()
 
 
-def test_search_tree_build_equals_python(rand_law, tmp_path):
-    """The search-tree layout (``brakehil codegen --search tree``) through the same comparison."""
+@pytest.mark.parametrize("tree_rows", [0, 12])
+def test_search_tree_build_equals_python(rand_law, tmp_path, tree_rows):
+    """Search trees in every partition (split as far as the faces allow, or to leaves of at most
+    12 rows with several candidates each) through the same comparison."""
     from fwlaws import build
 
-    lib = build(rand_law, tmp_path, search="tree") / "libenmpc.so"
+    lib = build(rand_law, tmp_path, search="tree", tree_rows=tree_rows) / "libenmpc.so"
     fw = Firmware(lib, expected_law_hash=rand_law.law_hash)
-    seq = Firmware(build(rand_law, tmp_path / "seq") / "libenmpc.so")
+    seq = Firmware(build(rand_law, tmp_path / "seq", search="sequential") / "libenmpc.so")
     assert fw.info["rows_worst"] < seq.info["rows_worst"]
-    seen = compare(rand_law, fw, random_points(rand_law, 50_000, seed=6), search="tree")
+    seen = compare(rand_law, fw, random_points(rand_law, 50_000, seed=6), search="tree", tree_rows=tree_rows)
     assert seen["ok"] > 45_000
 
 

@@ -9,7 +9,7 @@
  *   tree nodes visited     <= 3
  *   half-planes evaluated  <= 5 (<= 2 per region, <= 3 regions)
  *   floating-point ops     <= 87
- * Table bytes as stored (16-bit faces and laws): 658
+ * Table bytes as stored (16-bit faces and laws): 652
  */
 #include "enmpc_law_data.h"
 
@@ -58,23 +58,19 @@ const uint8_t enmpc_row_ref[ENMPC_N_ROW_REFS] = {
     1u, 0u, 2u, 3u, 4u, 3u, 5u
 };
 
-const uint8_t enmpc_region_law[ENMPC_N_REGIONS] = {
-    0u, 1u, 2u, 3u, 4u, 5u
-};
-
-const int16_t enmpc_face[ENMPC_N_FACES][ENMPC_N_PARAMS + 1u] = {
-    {32767, 32767, 0, 0, -4096},
-    {0, 0, 0, 32767, 0},
-    {0, 32767, 0, 0, 2048}
-};
-
-const uint8_t enmpc_law_rows[ENMPC_N_LAWS][ENMPC_N_OUTPUTS] = {
+const uint8_t enmpc_region_urow[ENMPC_N_REGIONS][ENMPC_N_OUTPUTS] = {
     {0u, 0u, 0u, 0u},
     {1u, 2u, 3u, 4u},
     {5u, 6u, 7u, 8u},
     {9u, 10u, 3u, 11u},
     {12u, 13u, 14u, 15u},
     {16u, 17u, 18u, 19u}
+};
+
+const int16_t enmpc_face[ENMPC_N_FACES][ENMPC_N_PARAMS + 1u] = {
+    {32767, 32767, 0, 0, -4096},
+    {0, 0, 0, 32767, 0},
+    {0, 32767, 0, 0, 2048}
 };
 
 const int16_t enmpc_urow[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u] = {
@@ -168,9 +164,8 @@ const uint32_t enmpc_table_bytes = (uint32_t)(
     sizeof(enmpc_part_region_start) +
     sizeof(enmpc_region_row_start) +
     sizeof(enmpc_row_ref) +
-    sizeof(enmpc_region_law) +
+    sizeof(enmpc_region_urow) +
     sizeof(enmpc_face) +
-    sizeof(enmpc_law_rows) +
     sizeof(enmpc_urow) +
     sizeof(enmpc_urow_exp) +
     sizeof(enmpc_part_tree_root) +

@@ -9,7 +9,7 @@
  *   tree nodes visited     <= 3
  *   half-planes evaluated  <= 5 (<= 2 per region, <= 3 regions)
  *   floating-point ops     <= 87
- * Table bytes as stored (16-bit faces and laws): 658
+ * Table bytes as stored (16-bit faces and laws): 652
  */
 #ifndef ENMPC_LAW_DATA_H
 #define ENMPC_LAW_DATA_H
@@ -75,9 +75,8 @@ extern const float enmpc_part_s[ENMPC_N_PARTITIONS][ENMPC_N_PARAMS]; /**< 1 / ha
 extern const uint8_t enmpc_part_region_start[ENMPC_N_PARTITIONS + 1u]; /**< first region of each partition */
 extern const uint8_t enmpc_region_row_start[ENMPC_N_REGIONS + 1u]; /**< first row reference of each region */
 extern const uint8_t enmpc_row_ref[ENMPC_N_ROW_REFS]; /**< (face << 1) | negate */
-extern const uint8_t enmpc_region_law[ENMPC_N_REGIONS]; /**< affine law of each region */
+extern const uint8_t enmpc_region_urow[ENMPC_N_REGIONS][ENMPC_N_OUTPUTS]; /**< output rows of each region's affine law */
 extern const int16_t enmpc_face[ENMPC_N_FACES][ENMPC_N_PARAMS + 1u]; /**< faces sum A_i xi_i <= 4 B: A, B */
-extern const uint8_t enmpc_law_rows[ENMPC_N_LAWS][ENMPC_N_OUTPUTS]; /**< output rows of each law */
 extern const int16_t enmpc_urow[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]; /**< output rows u = (q . xi + q_g) 2^e: q, q_g */
 extern const int8_t enmpc_urow_exp[ENMPC_N_UROWS]; /**< exponent e of each output row */
 extern const int8_t enmpc_part_tree_root[ENMPC_N_PARTITIONS]; /**< search tree root, -1: sequential */
