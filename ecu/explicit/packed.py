@@ -64,8 +64,8 @@ DEFAULT_SEARCH = "tree"
 # plus its candidates' rows are within it (or no face divides a leaf any further).
 TREE_ROWS = 250
 # A split is chosen to minimise the larger side's rows plus this share of both sides' rows: the
-# regions a face cuts are listed on both sides, and 0.5 halves those copies against a purely
-# balanced split at the same depth.
+# regions a face cuts are listed on both sides; on the committed law 0.5 lists a quarter fewer
+# leaf candidates than a purely balanced split (0) at the default budget (8,348 vs 11,325).
 TREE_SHARE_WEIGHT = 0.5
 TREE_DEPTH_LIMIT = 24  # a search tree is never deeper (a fixed loop bound in the C)
 # A region goes to each side of a search-tree plane it extends beyond by more than this (units

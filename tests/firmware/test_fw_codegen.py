@@ -96,7 +96,8 @@ def test_search_trees_stop_at_the_row_budget(tree_rows):
     for p in range(len(law.partitions)):
         r0, r1 = int(pk.part_region_start[p]), int(pk.part_region_start[p + 1])
         seq_rows = int(pk.region_row_start[r1]) - int(pk.region_row_start[r0])
-        assert (pk.part_tree_root[p] >= 0) == (seq_rows > tree_rows) or seq_rows <= tree_rows
+        if pk.part_tree_root[p] >= 0:
+            assert seq_rows > tree_rows, f"partition {p}: a tree where {seq_rows} rows fit the budget"
     assert pk.ops.rows_worst <= max(tree_rows, full.ops.rows_worst) < seq.ops.rows_worst
     assert len(pk.tree_face) <= len(full.tree_face) and len(pk.leaf_cand) <= len(full.leaf_cand)
 
