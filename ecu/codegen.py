@@ -43,7 +43,9 @@ CONTROLLER_KEYS = artifact.CONTROLLER_KEYS  # the artifact format owns the list
 SEARCH_MODES = packed.SEARCH_MODES
 DEFAULT_SEARCH = packed.DEFAULT_SEARCH
 FLOPS_PER_NODE = 1  # one comparison
-FLOPS_PER_ROW = 8  # 4 multiplies, 3 adds, 1 comparison
+# a region row: 5 int64 multiplies, 4 adds, the orientation, 1 comparison (a search-tree test,
+# 4 multiplies, 3 adds and 1 comparison in double, is counted the same)
+FLOPS_PER_ROW = 11
 FLOPS_LAW = 44  # 4 x (4 multiplies + 4 adds) + 4 saturation comparisons + xi (4 + 4)
 
 
@@ -350,7 +352,7 @@ def generate(
         f" *   tree nodes visited     <= {ops.depth_max}\n"
         f" *   half-planes evaluated  <= {ops.rows_worst} "
         f"(<= {ops.rows_per_region_max} per region, <= {ops.regions_per_partition_max} regions)\n"
-        f" *   floating-point ops     <= {ops.flops_worst}\n"
+        f" *   arithmetic ops         <= {ops.flops_worst}\n"
         f" * Table bytes as stored (16-bit faces and laws): {pk.table_bytes}\n"
     )
     banner = (
@@ -383,6 +385,12 @@ def generate(
         ("SYM_NEGATE_MASK", f"0x{negate_mask:02X}u"),
         ("U_TOL_N", _lit(u_tolerance(law))),
         ("FACE_TOL", _lit(packed.FACE_TOL)),
+        ("XI_SCALE", _lit(packed.XI_SCALE)),
+        ("XI_Q_LIMIT", _lit(packed.XI_Q_LIMIT)),
+        ("FACE_B_Q", f"{packed.FACE_B_Q}"),
+        ("FACE_TOL_Q", f"{packed.FACE_TOL_Q}"),
+        ("UROW_EXP_MIN", f"{pk.urow_exp_min}"),
+        ("N_UROW_EXPS", f"{len(pk.urow_pow2)}u"),
         ("N_TREE_NODES", f"{len(pk.tree_face)}u"),
         ("N_LEAVES", f"{n_leaves}u"),
         ("N_LEAF_CANDS", f"{len(pk.leaf_cand)}u"),
@@ -410,6 +418,7 @@ def generate(
         ("face", "[ENMPC_N_FACES][ENMPC_N_PARAMS + 1u]", "faces sum A_i xi_i <= 4 B: A, B"),
         ("urow", "[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]", "output rows u = (q . xi + q_g) 2^e: q, q_g"),
         ("urow_exp", "[ENMPC_N_UROWS]", "exponent e of each output row"),
+        ("urow_pow2", "[ENMPC_N_UROW_EXPS]", "2^e for e = ENMPC_UROW_EXP_MIN, ..."),
         ("part_tree_root", "[ENMPC_N_PARTITIONS]", "search tree root, -1: sequential"),
         ("tree_face", "[ENMPC_N_TREE_NODES]", "face tested: sum A_i xi_i <= 4 B goes to lo"),
         ("tree_lo", "[ENMPC_N_TREE_NODES]", "child node, or ~leaf if < 0"),
@@ -560,7 +569,7 @@ def run(args: argparse.Namespace) -> int:
             f"law {gen.law_hash}: {gen.n_partitions} partitions, {gen.n_regions} regions, "
             f"{gen.n_halfplanes} half-planes, {gen.n_laws} laws, "
             f"{gen.table_bytes} table bytes (search {gen.search}); "
-            f"worst case {o.depth_max} nodes + {o.rows_worst} half-planes ({o.flops_worst} flops)"
+            f"worst case {o.depth_max} nodes + {o.rows_worst} half-planes ({o.flops_worst} arithmetic ops)"
         )
     return 0
 

@@ -10,9 +10,12 @@ reciprocal half-width (both stored as float, exact in double): the box becomes `
 whatever the units of the parameter (the speed axis is a hundred times wider than the others).
 
 - A face ``a . xi <= b`` is scaled to ``max |a_i| = 1`` (then ``|b| <= 4`` for a face that
-  cuts the box) and stored as int16 ``(A_i, B) = round(Q a_i, Q b / 4)``; a point is on its
-  inside when ``sum A_i xi_i <= 4 B + FACE_TOL``. Rounding moves a face by at most ``4 / Q``
-  over the box, less than ``FACE_TOL / Q``: no point of a region is lost to rounding. Faces
+  cuts the box) and stored as int16 ``(A_i, B) = round(Q a_i, Q b / 4)``. A region's faces are
+  tested in integers: ``xi`` is quantised once, ``X_i = trunc(xi_i 2^XI_BITS)``, and a point is
+  on a face's inside when ``sum A_i X_i - 4 B 2^XI_BITS <= FACE_TOL 2^XI_BITS`` (exact in int64,
+  so the C gets the same answer in any order and on a core without double precision). Rounding
+  moves a face by at most ``4 / Q`` over the box and the quantisation by less than ``2 / Q``,
+  together less than ``FACE_TOL / Q``: no point of a region is lost to rounding. Faces
   that two neighbouring regions share with opposite orientation, equal to within
   ``MERGE_TOL`` after rounding, are stored once (tolerance-based face merging): the two
   regions then meet on the very same stored plane. Merging moves the absorbed face by up to
@@ -23,7 +26,8 @@ whatever the units of the parameter (the speed axis is a hundred times wider tha
   ``e`` (int8): ``u_j = (sum q_i xi_i + q_g) * 2^e``; the exponent gives each row the full
   16 bits (error <= 2^-15 of the row's largest coefficient per term). Rows whose value stays
   within ``ZERO_N`` of 0 over the whole box (a wheel that does not brake) become exact zeros,
-  and equal rows are stored once.
+  and equal rows are stored once; ``urow_pow2`` holds ``2^e`` for the exponents used, so the C
+  scales by an exact multiplication.
 - Layer 2: the regions of a partition are searched in stored order (``search="sequential"``,
   the compact form), or, with ``search="tree"`` (the default), partitions whose sequential
   search would evaluate more than ``tree_rows`` half-planes get a binary search tree over their
@@ -56,6 +60,11 @@ NP, NU = artifact.NP, artifact.NU
 Q = 32767  # face coefficient scale: |A_i| <= Q
 FACE_TOL = 8.0  # membership slack, in units of 1/Q of the normalised face (2.4e-4 of a half-width)
 MERGE_TOL = 3  # faces whose int16 rows differ by at most this are one face
+XI_BITS = 16  # region tests: X_i = trunc(xi_i 2^XI_BITS), |X_i| <= 2^16 inside the partition
+XI_SCALE = float(1 << XI_BITS)
+XI_Q_LIMIT = float(1 << 24)  # X is clamped to this (only a malformed table's point gets near it)
+FACE_B_Q = -(4 << XI_BITS)  # the factor of B in the integer face test
+FACE_TOL_Q = int(FACE_TOL) << XI_BITS  # FACE_TOL in the integer test's units
 ZERO_N = 0.5  # an output row within this many newtons of 0 over its box is stored as 0
 SEARCH_MODES = ("sequential", "tree")
 DEFAULT_SEARCH = "tree"
@@ -115,6 +124,8 @@ class PackedLaw:
     face: np.ndarray  # (H, 5) int16: A (4), B
     urow: np.ndarray  # (K, 5) int16: q (4), q_g
     urow_exp: np.ndarray  # (K,) int8
+    urow_exp_min: int
+    urow_pow2: np.ndarray  # 2^e for e = urow_exp_min, urow_exp_min + 1, ... (float64, exact)
     # layer 2 search trees
     part_tree_root: np.ndarray  # (P,) global node index, -1: sequential search
     tree_face: np.ndarray  # face tested per node: sum A_i xi_i <= 4 B goes left
@@ -145,6 +156,7 @@ class PackedLaw:
                 "face",
                 "urow",
                 "urow_exp",
+                "urow_pow2",
                 "part_tree_root",
                 "tree_face",
                 "tree_lo",
@@ -173,7 +185,8 @@ class PackedLaw:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """u (NaN rows: no output), partition, region (in its partition), flags, for every row of x.
 
-        The arithmetic is the C evaluator's: doubles, sums left to right, the same tolerances.
+        The arithmetic is the C evaluator's: integer region tests on the same quantised point,
+        doubles summed left to right elsewhere, the same tolerances.
         ``saturate=False`` returns the affine law's value before saturation (what the C's layer 3
         judges); the flags are the same either way.
         """
@@ -223,22 +236,22 @@ class PackedLaw:
             node[k] = np.where(go_left, self.tree_left[node[k]], self.tree_right[node[k]])
         return self.tree_leaf[node].astype(np.int64)
 
-    def _outside(self, refs: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        """(points, refs): is each point outside each (possibly negated) face, slack included."""
-        f = self.face[refs >> 1].astype(float)
-        dot = _dot(f[None, :, :], xi[:, None, :])
-        b = 4.0 * f[:, 4]
+    def _outside(self, refs: np.ndarray, xq: np.ndarray) -> np.ndarray:
+        """(points, refs): is each quantised point outside each (possibly negated) face, slack included."""
+        f = self.face[refs >> 1].astype(np.int64)
+        d = xq @ f[:, :NP].T + f[:, NP] * FACE_B_Q
         neg = (refs & 1).astype(bool)
-        return np.where(neg, (-dot) > ((-b) + FACE_TOL), dot > (b + FACE_TOL))
+        return np.where(neg, -d, d) > FACE_TOL_Q
 
     def _holds(self, p: int, xi: np.ndarray) -> np.ndarray:
         """(points, regions of p): does each region hold each point."""
+        xq = np.clip(xi * XI_SCALE, -XI_Q_LIMIT, XI_Q_LIMIT).astype(np.int64)  # truncates toward 0
         r0, r1 = int(self.part_region_start[p]), int(self.part_region_start[p + 1])
         starts = self.region_row_start[r0 : r1 + 1].astype(np.int64)
         refs = self.row_ref[starts[0] : starts[-1]].astype(np.int64)
         if refs.size == 0:
             return np.ones((len(xi), r1 - r0), dtype=bool)
-        outside = self._outside(refs, xi)
+        outside = self._outside(refs, xq)
         counts = np.add.reduceat(outside, np.minimum(starts[:-1] - starts[0], refs.size - 1), axis=1)
         counts[:, starts[1:] == starts[:-1]] = 0  # a region without rows holds everywhere
         return counts == 0
@@ -358,6 +371,7 @@ def pack(law: artifact.Law, *, search: str = DEFAULT_SEARCH, tree_rows: int = TR
             part_tree_root[p] = found[0]
             rows_worst, cands_max = max(rows_worst, found[1]), max(cands_max, found[2])
 
+    urow_exp = np.array([r[5] for r in urows], dtype=np.int8)
     t = law.tree
     ops = OperationCount(
         depth_max=t.depth_max() + 1,
@@ -392,7 +406,9 @@ def pack(law: artifact.Law, *, search: str = DEFAULT_SEARCH, tree_rows: int = TR
         region_source=np.array(region_source, dtype=np.int64),
         face=face_table.astype(np.int16),
         urow=np.array([r[:5] for r in urows], dtype=np.int16).reshape(-1, NP + 1),
-        urow_exp=np.array([r[5] for r in urows], dtype=np.int8),
+        urow_exp=urow_exp,
+        urow_exp_min=int(urow_exp.min()),
+        urow_pow2=np.ldexp(1.0, np.arange(int(urow_exp.min()), int(urow_exp.max()) + 1)),
         part_tree_root=_smallest(part_tree_root),
         tree_face=_smallest(trees.face or [0]),
         tree_lo=_smallest(trees.lo or [-1]),

@@ -5,8 +5,9 @@
 #ifndef ENMPC_CONFIG_H
 #define ENMPC_CONFIG_H
 
-/* ENMPC_FACE_TOL, the slack on a face test (x is inside when sum A_i xi_i <=
- * 4 B + ENMPC_FACE_TOL), is generated (enmpc_law_data.h) from ecu/explicit/packed.py,
+/* ENMPC_FACE_TOL_Q, the slack on a region's face test (x is inside when
+ * sum A_i X_i + B ENMPC_FACE_B_Q <= ENMPC_FACE_TOL_Q, X the point quantised by
+ * ENMPC_XI_SCALE), is generated (enmpc_law_data.h) from ecu/explicit/packed.py,
  * so that the C and its Python model pick the same region at shared faces.
  *
  * ENMPC_U_TOL_N, the layer 3 feasibility slack on the control (N), is generated

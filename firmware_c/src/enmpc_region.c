@@ -6,11 +6,15 @@
  * xi = (x - c) * s (the box becomes [-1, 1]^4; see ecu/explicit/packed.py, whose
  * evaluator this code must match point by point):
  *
- *  - a face is int16 (A_0..A_3, B): x is inside when sum A_i xi_i <= 4 B + FACE_TOL;
+ *  - a face is int16 (A_0..A_3, B). The region tests are in integers: xi is quantised
+ *    once per evaluation, X_i = trunc(xi_i 2^ENMPC_XI_BITS), and x is inside a face when
+ *    sum A_i X_i - B 2^(ENMPC_XI_BITS + 2) <= ENMPC_FACE_TOL_Q (exact in int64, so in any
+ *    order, on any core: the Cortex-M4F has no double-precision unit). The search-tree
+ *    tests use xi in double: x goes to lo when sum A_i xi_i <= 4 B;
  *    a region refers to each of its faces by (face << 1) | negate, so the face two
  *    neighbouring regions share is stored once;
  *  - an output row is int16 (q_0..q_3, q_g) with an int8 exponent e:
- *    u = (sum q_i xi_i + q_g) * 2^e.
+ *    u = (sum q_i xi_i + q_g) * 2^e (2^e read from enmpc_urow_pow2, exact).
  *
  * Per partition the generator chose a sequential search of the regions in stored
  * order, or a binary search tree over the partition's faces (Tondel, Johansen and
@@ -29,20 +33,21 @@ static double enmpc_face_dot(uint32_t f, const double xi[ENMPC_N_PARAMS])
            + ((double)a_p[3] * xi[3]);
 }
 
-/** Test one row reference at xi. @return 1 if xi is inside the (possibly negated) face, slack included.
- *  The orientation is a factor of +-1 (exact), not a branch: it is not predictable. */
-static int enmpc_row_holds(uint32_t ref, const double xi[ENMPC_N_PARAMS])
+/** Test one row reference at the quantised point @p xq (xq[ENMPC_N_PARAMS] = ENMPC_FACE_B_Q).
+ *  @return 1 if the point is inside the (possibly negated) face, slack included.
+ *  The orientation is a factor of +-1, not a branch: it is not predictable. */
+static inline int enmpc_row_holds(uint32_t ref, const int64_t xq[ENMPC_N_PARAMS + 1u])
 {
     /* the factor of the orientation bit: the face as stored (0) or negated (1) */
-    static const double orientation[2] = {1.0, -1.0};
+    static const int64_t orientation[2] = {1, -1};
     const uint32_t f = ref >> 1u;
     int holds = 0;
 
     if (f < ENMPC_N_FACES) {
-        const double sign = orientation[ref & 1u];
-        const double dot = enmpc_face_dot(f, xi);
-        const double b = 4.0 * (double)enmpc_face[f][ENMPC_N_PARAMS];
-        if ((sign * dot) <= ((sign * b) + ENMPC_FACE_TOL)) {
+        const int16_t *a_p = enmpc_face[f];
+        const int64_t d = ((int64_t)a_p[0] * xq[0]) + ((int64_t)a_p[1] * xq[1]) + ((int64_t)a_p[2] * xq[2])
+                          + ((int64_t)a_p[3] * xq[3]) + ((int64_t)a_p[ENMPC_N_PARAMS] * xq[ENMPC_N_PARAMS]);
+        if ((orientation[ref & 1u] * d) <= ENMPC_FACE_TOL_Q) {
             holds = 1;
         } else {
             holds = 0;
@@ -53,10 +58,10 @@ static int enmpc_row_holds(uint32_t ref, const double xi[ENMPC_N_PARAMS])
     return holds;
 }
 
-/** @return 1 if every row of global region @p r holds at xi (rows counted in @p rows_p).
+/** @return 1 if every row of global region @p r holds at @p xq (rows counted in @p rows_p).
  *  Every row of the region is tested, without an early exit: whether a row holds is not
  *  predictable, and a mispredicted branch per row costs more than the rows it would skip. */
-static int enmpc_region_holds(uint32_t r, const double xi[ENMPC_N_PARAMS], uint32_t *rows_p)
+static inline int enmpc_region_holds(uint32_t r, const int64_t xq[ENMPC_N_PARAMS + 1u], uint32_t *rows_p)
 {
     const uint32_t row_first = (uint32_t)enmpc_region_row_start[r];
     uint32_t row_last = (uint32_t)enmpc_region_row_start[r + 1u];
@@ -74,7 +79,7 @@ static int enmpc_region_holds(uint32_t r, const double xi[ENMPC_N_PARAMS], uint3
         /* within the bound */
     }
     for (k = row_first; k < row_last; k++) {
-        inside &= enmpc_row_holds((uint32_t)enmpc_row_ref[k], xi);
+        inside &= enmpc_row_holds((uint32_t)enmpc_row_ref[k], xq);
     }
     if (row_last > row_first) {
         *rows_p += row_last - row_first;
@@ -85,7 +90,7 @@ static int enmpc_region_holds(uint32_t r, const double xi[ENMPC_N_PARAMS], uint3
 }
 
 /** Sequential search of regions [first, last). @return the global region, or -1. */
-static int32_t enmpc_search_sequential(uint32_t first, uint32_t last, const double xi[ENMPC_N_PARAMS],
+static int32_t enmpc_search_sequential(uint32_t first, uint32_t last, const int64_t xq[ENMPC_N_PARAMS + 1u],
                                        uint32_t *rows_p)
 {
     int32_t found = -1;
@@ -94,7 +99,7 @@ static int32_t enmpc_search_sequential(uint32_t first, uint32_t last, const doub
     while ((found < 0) && (i < ENMPC_REGIONS_PER_PARTITION_MAX) && ((first + i) < last)
            && ((first + i) < ENMPC_N_REGIONS)) {
         const uint32_t r = first + i;
-        if (enmpc_region_holds(r, xi, rows_p) != 0) {
+        if (enmpc_region_holds(r, xq, rows_p) != 0) {
             found = (int32_t)r;
         } else {
             /* not in this region: next region */
@@ -138,9 +143,10 @@ static int32_t enmpc_tree_leaf_of(uint32_t root, const double xi[ENMPC_N_PARAMS]
     return leaf;
 }
 
-/** Search tree from @p root; candidates index [first, last). @return the global region, or -1. */
+/** Search tree from @p root (tests on @p xi); candidates index [first, last), tested on @p xq.
+ *  @return the global region, or -1. */
 static int32_t enmpc_search_tree(uint32_t root, uint32_t first, uint32_t last, const double xi[ENMPC_N_PARAMS],
-                                 uint32_t *rows_p)
+                                 const int64_t xq[ENMPC_N_PARAMS + 1u], uint32_t *rows_p)
 {
     int32_t found = -1;
     const int32_t leaf = enmpc_tree_leaf_of(root, xi, rows_p);
@@ -152,7 +158,7 @@ static int32_t enmpc_search_tree(uint32_t root, uint32_t first, uint32_t last, c
         while ((found < 0) && (i < ENMPC_LEAF_CANDS_MAX) && ((c_first + i) < c_last)
                && ((c_first + i) < ENMPC_N_LEAF_CANDS)) {
             const uint32_t r = first + (uint32_t)enmpc_leaf_cand[c_first + i];
-            if ((r < last) && (enmpc_region_holds(r, xi, rows_p) != 0)) {
+            if ((r < last) && (enmpc_region_holds(r, xq, rows_p) != 0)) {
                 found = (int32_t)r;
             } else {
                 /* not this candidate */
@@ -174,16 +180,30 @@ int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], dou
         const uint32_t first = (uint32_t)enmpc_part_region_start[partition];
         const uint32_t last = (uint32_t)enmpc_part_region_start[partition + 1];
         const int32_t root = (int32_t)enmpc_part_tree_root[partition];
+        int64_t xq[ENMPC_N_PARAMS + 1u];
         int32_t r;
         uint32_t i;
 
         for (i = 0u; i < ENMPC_N_PARAMS; i++) {
+            double v;
             xi[i] = (x[i] - (double)enmpc_part_c[partition][i]) * (double)enmpc_part_s[partition][i];
+            v = xi[i] * ENMPC_XI_SCALE;
+            /* |xi| <= 1 inside the partition; the clamp only keeps a malformed table's
+             * point within int64 (it then fails its face tests) */
+            if (v > ENMPC_XI_Q_LIMIT) {
+                v = ENMPC_XI_Q_LIMIT;
+            } else if (v < -ENMPC_XI_Q_LIMIT) {
+                v = -ENMPC_XI_Q_LIMIT;
+            } else {
+                /* in range */
+            }
+            xq[i] = (int64_t)v; /* truncation toward zero, as the Python model */
         }
+        xq[ENMPC_N_PARAMS] = ENMPC_FACE_B_Q;
         if ((root >= 0) && (root < (int32_t)ENMPC_N_TREE_NODES)) {
-            r = enmpc_search_tree((uint32_t)root, first, last, xi, rows_p);
+            r = enmpc_search_tree((uint32_t)root, first, last, xi, xq, rows_p);
         } else {
-            r = enmpc_search_sequential(first, last, xi, rows_p);
+            r = enmpc_search_sequential(first, last, xq, rows_p);
         }
         if ((r >= 0) && ((uint32_t)r < ENMPC_N_REGIONS)) {
             *region_p = (uint32_t)r;
@@ -203,12 +223,13 @@ void enmpc_affine_eval(uint32_t region, const double xi[ENMPC_N_PARAMS], double 
 
     for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
         const uint32_t k = (region < ENMPC_N_REGIONS) ? (uint32_t)enmpc_region_urow[region][i] : ENMPC_N_UROWS;
-        if (k < ENMPC_N_UROWS) {
+        const int32_t e = (k < ENMPC_N_UROWS) ? ((int32_t)enmpc_urow_exp[k] - ENMPC_UROW_EXP_MIN) : -1;
+        if ((e >= 0) && (e < (int32_t)ENMPC_N_UROW_EXPS)) {
             const int16_t *q_p = enmpc_urow[k];
             const double dot = (((((double)q_p[0] * xi[0]) + ((double)q_p[1] * xi[1])) + ((double)q_p[2] * xi[2]))
                                 + ((double)q_p[3] * xi[3]))
                                + (double)q_p[ENMPC_N_PARAMS];
-            u[i] = ldexp(dot, (int)enmpc_urow_exp[k]);
+            u[i] = dot * enmpc_urow_pow2[e]; /* exact: a power of two */
         } else {
             u[i] = NAN; /* malformed table: layer 3 rejects a non-finite control */
         }

@@ -164,7 +164,7 @@ def _mcu(workdir: Path) -> dict[str, object]:
         "mcu_table_bytes": int(tables.group(1)) + int(tables.group(2)) if tables else None,
         "mcu_image_flash_bytes": int(image.group(1)) + int(image.group(2)),
         "mcu_image_ram_bytes": int(image.group(2)) + int(image.group(3)),
-        "mcu_note": "Cortex-M4F, -Os, 16-bit tables, double arithmetic; image includes newlib start-up",
+        "mcu_note": "Cortex-M4F, -Os, 16-bit tables, integer region tests, double elsewhere; image includes newlib start-up",
     }
 
 

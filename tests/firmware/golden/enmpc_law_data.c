@@ -8,8 +8,8 @@
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 3
  *   half-planes evaluated  <= 5 (<= 2 per region, <= 3 regions)
- *   floating-point ops     <= 87
- * Table bytes as stored (16-bit faces and laws): 652
+ *   arithmetic ops         <= 102
+ * Table bytes as stored (16-bit faces and laws): 756
  */
 #include "enmpc_law_data.h"
 
@@ -101,6 +101,13 @@ const int8_t enmpc_urow_exp[ENMPC_N_UROWS] = {
     -4, -4, -6, -4, -3, -3, -5, -3
 };
 
+const double enmpc_urow_pow2[ENMPC_N_UROW_EXPS] = {
+    0.000244140625, 0.00048828125, 0.0009765625, 0.001953125,
+    0.00390625, 0.0078125, 0.015625, 0.03125,
+    0.0625, 0.125, 0.25, 0.5,
+    1.0
+};
+
 const int8_t enmpc_part_tree_root[ENMPC_N_PARTITIONS] = {
     -1, -1, -1
 };
@@ -168,6 +175,7 @@ const uint32_t enmpc_table_bytes = (uint32_t)(
     sizeof(enmpc_face) +
     sizeof(enmpc_urow) +
     sizeof(enmpc_urow_exp) +
+    sizeof(enmpc_urow_pow2) +
     sizeof(enmpc_part_tree_root) +
     sizeof(enmpc_tree_face) +
     sizeof(enmpc_tree_lo) +

@@ -8,8 +8,8 @@
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 3
  *   half-planes evaluated  <= 5 (<= 2 per region, <= 3 regions)
- *   floating-point ops     <= 87
- * Table bytes as stored (16-bit faces and laws): 652
+ *   arithmetic ops         <= 102
+ * Table bytes as stored (16-bit faces and laws): 756
  */
 #ifndef ENMPC_LAW_DATA_H
 #define ENMPC_LAW_DATA_H
@@ -33,11 +33,17 @@
 #define ENMPC_ROWS_WORST (5u)
 #define ENMPC_ROWS_PER_REGION_MAX (2u)
 #define ENMPC_REGIONS_PER_PARTITION_MAX (3u)
-#define ENMPC_FLOPS_WORST (87u)
+#define ENMPC_FLOPS_WORST (102u)
 #define ENMPC_SYM_AXIS (0)
 #define ENMPC_SYM_NEGATE_MASK (0x0Bu)
 #define ENMPC_U_TOL_N (71.02702702702703)
 #define ENMPC_FACE_TOL (8.0)
+#define ENMPC_XI_SCALE (65536.0)
+#define ENMPC_XI_Q_LIMIT (16777216.0)
+#define ENMPC_FACE_B_Q (-262144)
+#define ENMPC_FACE_TOL_Q (524288)
+#define ENMPC_UROW_EXP_MIN (-12)
+#define ENMPC_N_UROW_EXPS (13u)
 #define ENMPC_N_TREE_NODES (1u)
 #define ENMPC_N_LEAVES (0u)
 #define ENMPC_N_LEAF_CANDS (1u)
@@ -79,6 +85,7 @@ extern const uint8_t enmpc_region_urow[ENMPC_N_REGIONS][ENMPC_N_OUTPUTS]; /**< o
 extern const int16_t enmpc_face[ENMPC_N_FACES][ENMPC_N_PARAMS + 1u]; /**< faces sum A_i xi_i <= 4 B: A, B */
 extern const int16_t enmpc_urow[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]; /**< output rows u = (q . xi + q_g) 2^e: q, q_g */
 extern const int8_t enmpc_urow_exp[ENMPC_N_UROWS]; /**< exponent e of each output row */
+extern const double enmpc_urow_pow2[ENMPC_N_UROW_EXPS]; /**< 2^e for e = ENMPC_UROW_EXP_MIN, ... */
 extern const int8_t enmpc_part_tree_root[ENMPC_N_PARTITIONS]; /**< search tree root, -1: sequential */
 extern const uint8_t enmpc_tree_face[ENMPC_N_TREE_NODES]; /**< face tested: sum A_i xi_i <= 4 B goes to lo */
 extern const int8_t enmpc_tree_lo[ENMPC_N_TREE_NODES]; /**< child node, or ~leaf if < 0 */
