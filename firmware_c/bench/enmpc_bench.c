@@ -9,15 +9,24 @@
  * --random draws N points uniformly from the full box widened by 10 % per side
  * (so some are clamped) with a fixed-seed generator.
  *
- * Each pass visits every point once, in order, and times that single call with
- * CLOCK_MONOTONIC; the cost of an empty timer pair (its minimum) is subtracted.
- * A point's time is its minimum over the passes (removes preemption by other
- * processes; the branch history still differs from call to call because the
- * other points run in between). Prints one JSON object:
+ * The points are timed in chunks of BENCH_CHUNK: each pass visits every point of
+ * the chunk once, in order, and times that single call with CLOCK_MONOTONIC; the
+ * cost of an empty timer pair (its minimum) is subtracted. A point's time is its
+ * minimum over the passes (removes preemption by other processes; the branch
+ * history still differs from call to call because the other points run in
+ * between). A chunk's points and results take less than a core's L2 cache, so
+ * the bench's own arrays do not push the tables out of it between two calls (on
+ * a long point list they would, and every figure would carry misses the
+ * evaluator does not cause): the figures are those of a controller whose tables
+ * stay cached, as in a loop. The cold case is measured apart: for the first
+ * BENCH_COLD_N points, BENCH_EVICT_BYTES of memory is written before the call,
+ * so the tables come from beyond the cache the buffer displaced.
+ * Prints one JSON object:
  *   n, passes, timer_overhead_ns, p50_ns, p99_ns, max_ns, mean_ns, loop_ns
  *   (tight loop over all points, per call), ops_at_max, index_at_max (the slowest
  *   point's line, from 0), ops_worst,
- *   ns_per_op, worst_bound_ns, and the op counts seen.
+ *   ns_per_op, worst_bound_ns, cold_n, cold_p50_ns, cold_p90_ns (single calls, so
+ *   preemption is not filtered out of these two), and the op counts seen.
  * An "op" is one unit of variable work: a tree node visited or a half-plane
  * evaluated (everything else -- input checks, clamping, the affine law, layer 3
  * -- is the same for every point). ops_worst = ENMPC_DEPTH_MAX + ENMPC_ROWS_WORST
@@ -38,11 +47,16 @@
 
 #define BENCH_N_MAX (1000000u)
 #define BENCH_PASSES_MAX (100u)
+#define BENCH_CHUNK (8192u)              /* 8192 points: 256 KiB of x, 96 KiB of results */
+#define BENCH_COLD_N (128u)
+#define BENCH_EVICT_BYTES (16u << 20u) /* beyond the L2 of current cores */
 
 static double bench_x[BENCH_N_MAX][ENMPC_N_PARAMS];
 static double bench_t[BENCH_N_MAX];
 static double bench_sorted[BENCH_N_MAX];
 static uint32_t bench_ops[BENCH_N_MAX];
+static double bench_cold[BENCH_COLD_N];
+static volatile uint8_t bench_evict[BENCH_EVICT_BYTES];
 
 static double bench_now_ns(void)
 {
@@ -114,6 +128,8 @@ int main(int argc, char **argv)
     uint32_t passes = 5u;
     uint32_t i;
     uint32_t pass;
+    uint32_t chunk;
+    uint32_t cold_n;
     uint32_t ops_min = UINT32_MAX;
     uint32_t ops_max = 0u;
     double overhead = 1.0e30;
@@ -165,17 +181,40 @@ int main(int argc, char **argv)
     for (i = 0u; i < n; i++) {
         bench_t[i] = 1.0e30;
     }
-    for (pass = 0u; pass < passes; pass++) {
-        for (i = 0u; i < n; i++) {
+    for (chunk = 0u; chunk < n; chunk += BENCH_CHUNK) {
+        const uint32_t end = ((n - chunk) > BENCH_CHUNK) ? (chunk + BENCH_CHUNK) : n;
+        for (pass = 0u; pass < passes; pass++) {
+            for (i = chunk; i < end; i++) {
+                const double a = bench_now_ns();
+                (void)enmpc_law_evaluate(bench_x[i], u_prev, &res);
+                const double b = bench_now_ns();
+                const double dt = (b - a) - overhead;
+                sink += res.u[0];
+                bench_t[i] = (dt < bench_t[i]) ? dt : bench_t[i];
+                bench_ops[i] = res.nodes_visited + res.rows_scanned;
+            }
+        }
+    }
+    cold_n = BENCH_COLD_N;
+    if (n < cold_n) {
+        cold_n = n;
+    } else {
+        /* enough points */
+    }
+    for (i = 0u; i < cold_n; i++) {
+        uint32_t k;
+        for (k = 0u; k < BENCH_EVICT_BYTES; k += 64u) {
+            bench_evict[k] = (uint8_t)(bench_evict[k] + 1u);
+        }
+        {
             const double a = bench_now_ns();
             (void)enmpc_law_evaluate(bench_x[i], u_prev, &res);
             const double b = bench_now_ns();
-            const double dt = (b - a) - overhead;
-            sink += res.u[0];
-            bench_t[i] = (dt < bench_t[i]) ? dt : bench_t[i];
-            bench_ops[i] = res.nodes_visited + res.rows_scanned;
+            sink += res.u[2];
+            bench_cold[i] = (b - a) - overhead;
         }
     }
+    qsort(bench_cold, cold_n, sizeof(bench_cold[0]), bench_cmp);
     t0 = bench_now_ns();
     for (i = 0u; i < n; i++) {
         (void)enmpc_law_evaluate(bench_x[i], u_prev, &res);
@@ -212,10 +251,10 @@ int main(int argc, char **argv)
     (void)printf("{\"n\": %u, \"passes\": %u, \"timer_overhead_ns\": %.2f, \"p50_ns\": %.2f, \"p99_ns\": %.2f, "
                  "\"max_ns\": %.2f, \"mean_ns\": %.2f, \"loop_ns\": %.2f, \"ops_min\": %u, \"ops_max\": %u, "
                  "\"ops_at_max\": %u, \"index_at_max\": %u, \"ops_worst\": %u, \"ns_per_op\": %.3f, \"worst_bound_ns\": %.2f, "
-                 "\"law_hash\": \"%s\", \"sink\": %.1f}\n",
+                 "\"cold_n\": %u, \"cold_p50_ns\": %.2f, \"cold_p90_ns\": %.2f, \"law_hash\": \"%s\", \"sink\": %.1f}\n",
                  n, passes, overhead, bench_sorted[n / 2u], bench_sorted[(uint32_t)(0.99 * (double)(n - 1u))],
                  bench_sorted[n - 1u], sum / (double)n, loop_ns, ops_min, ops_max, ops_at_max, index_at_max, ops_worst, slope,
                  t_max + ((ops_worst > ops_at_max) ? ((double)(ops_worst - ops_at_max) * slope) : 0.0),
-                 enmpc_law_hash(), sink);
+                 cold_n, bench_cold[cold_n / 2u], bench_cold[(uint32_t)(0.9 * (double)(cold_n - 1u))], enmpc_law_hash(), sink);
     return 0;
 }

@@ -7,7 +7,12 @@ whole box (widened by 10 % per side, so the clamping path is timed too) for the 
 
 - ``explicit_eval_ns_p50/p99/max``: ``enmpc_law_evaluate`` timed call by call in the native bench
   program (``firmware_c/build/enmpc_bench``, -O2, the library's own sources), each point's time
-  the minimum over 5 passes, timer cost subtracted.
+  the minimum over 5 passes of its chunk of 8,192 points, timer cost subtracted: the tables stay
+  in the L2 cache as in a control loop (on the whole 100,000-point list in one pass the bench's
+  own arrays would evict them, and the slowest points would time the bench's misses).
+- ``explicit_eval_ns_cold_p50/p90``: single calls on the first 128 points of the same sample,
+  each after 16 MiB were written to push the tables out of the caches (the first call after the
+  ECU process slept); not repeated, so preemption is not filtered out.
 - ``explicit_eval_ns_worst_bound``: the slowest point measured, plus the tree nodes and
   half-planes the generator's worst-case operation count has beyond that point's, charged at the
   least-squares cost per operation (see ``firmware_c/bench/enmpc_bench.c``); the larger of the
@@ -164,7 +169,10 @@ def _mcu(workdir: Path) -> dict[str, object]:
         "mcu_table_bytes": int(tables.group(1)) + int(tables.group(2)) if tables else None,
         "mcu_image_flash_bytes": int(image.group(1)) + int(image.group(2)),
         "mcu_image_ram_bytes": int(image.group(2)) + int(image.group(3)),
-        "mcu_note": "Cortex-M4F, -Os, 16-bit tables, integer region tests, double elsewhere; image includes newlib start-up",
+        "mcu_note": (
+            "Cortex-M4F, -Os, 16-bit tables, integer region tests, double elsewhere; "
+            "image includes newlib start-up"
+        ),
     }
 
 
@@ -203,6 +211,8 @@ def measure(law_path: Path, quick: bool) -> dict[str, object]:
         "explicit_eval_ns_p99": a["p99_ns"],
         "explicit_eval_ns_max": max(a["max_ns"], b["max_ns"]),
         "explicit_eval_ns_loop": a["loop_ns"],
+        "explicit_eval_ns_cold_p50": a["cold_p50_ns"],
+        "explicit_eval_ns_cold_p90": a["cold_p90_ns"],
         "explicit_box_eval_ns_p50": b["p50_ns"],
         "explicit_box_eval_ns_p99": b["p99_ns"],
         "explicit_eval_ns_per_op": b["ns_per_op"],
