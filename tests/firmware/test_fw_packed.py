@@ -54,7 +54,8 @@ def test_shared_faces_are_stored_once_and_zero_rows_once():
 
 
 def test_rounding_stays_within_the_face_slack():
-    """Each stored face is within FACE_TOL of the artifact's face it came from, over the box."""
+    """Each stored face is within FACE_TOL of the artifact's face it came from, over the box, with
+    room left for the quantisation of xi in the integer region test."""
     law = random_law(seed=9, depth=3, cuts=4)
     pk = packed.pack(law)
     for p, part in enumerate(law.partitions):
@@ -70,9 +71,29 @@ def test_rounding_stays_within_the_face_slack():
                 f = pk.face[ref >> 1].astype(float) * (-1.0 if ref & 1 else 1.0)
                 stored = corners @ f[:4] - 4.0 * f[4]
                 exact = (corners @ an - bn) / scale * packed.Q
-                assert np.max(np.abs(stored - exact)) < packed.FACE_TOL
+                quantisation = 4 * packed.Q / packed.XI_SCALE  # sum |A_i| 2^-XI_BITS at most
+                assert np.max(np.abs(stored - exact)) < packed.FACE_TOL - quantisation
 
 
 def test_bad_search_mode_is_refused():
     with pytest.raises(ValueError, match="search must be one of"):
         packed.pack(artifact.synthetic_law(), search="bisect")
+
+
+def test_a_point_on_a_stored_face_is_inside_it_from_both_sides():
+    """The integer region test: a point on a stored plane (up to the double rounding of xi) holds
+    for the face and for its negation, the quantisation of xi staying inside the slack."""
+    pk = packed.pack(random_law(seed=4, depth=3, cuts=4))
+    rng = np.random.default_rng(0)
+    faces = pk.face.astype(float)
+    for f in range(len(faces)):
+        a, b = faces[f, :4], 4.0 * faces[f, 4]
+        lead = int(np.argmax(np.abs(a)))
+        for _ in range(20):
+            xi = rng.uniform(-1.0, 1.0, 4)
+            xi[lead] = (b - a @ xi + a[lead] * xi[lead]) / a[lead]  # onto the plane
+            if abs(xi[lead]) > 1.0:
+                continue
+            xq = np.clip(xi * packed.XI_SCALE, -packed.XI_Q_LIMIT, packed.XI_Q_LIMIT).astype(np.int64)
+            refs = np.array([f << 1, (f << 1) | 1])
+            assert not pk._outside(refs, xq[None, :]).any(), (f, xi)
