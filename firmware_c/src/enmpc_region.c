@@ -7,8 +7,8 @@
  * evaluator this code must match point by point):
  *
  *  - a face is int16 (A_0..A_3, B). The region tests are in integers: xi is quantised
- *    once per evaluation, X_i = trunc(xi_i 2^ENMPC_XI_BITS), and x is inside a face when
- *    sum A_i X_i - B 2^(ENMPC_XI_BITS + 2) <= ENMPC_FACE_TOL_Q (exact in int64, so in any
+ *    once per evaluation, X_i = trunc(xi_i ENMPC_XI_SCALE), and x is inside a face when
+ *    sum A_i X_i + B ENMPC_FACE_B_Q <= ENMPC_FACE_TOL_Q (exact in int64, so in any
  *    order, on any core: the Cortex-M4F has no double-precision unit). The search-tree
  *    tests use xi in double: x goes to lo when sum A_i xi_i <= 4 B;
  *    a region refers to each of its faces by (face << 1) | negate, so the face two
@@ -188,8 +188,8 @@ int32_t enmpc_region_find(int32_t partition, const double x[ENMPC_N_PARAMS], dou
             double v;
             xi[i] = (x[i] - (double)enmpc_part_c[partition][i]) * (double)enmpc_part_s[partition][i];
             v = xi[i] * ENMPC_XI_SCALE;
-            /* |xi| <= 1 inside the partition; the clamp only keeps a malformed table's
-             * point within int64 (it then fails its face tests) */
+            /* |xi| <= 1 inside the partition; the clamp only keeps the point of a
+             * malformed table within the range of the int64 arithmetic */
             if (v > ENMPC_XI_Q_LIMIT) {
                 v = ENMPC_XI_Q_LIMIT;
             } else if (v < -ENMPC_XI_Q_LIMIT) {
