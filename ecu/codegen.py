@@ -384,7 +384,6 @@ def generate(
         ("SYM_AXIS", f"{sym_axis}"),
         ("SYM_NEGATE_MASK", f"0x{negate_mask:02X}u"),
         ("U_TOL_N", _lit(u_tolerance(law))),
-        ("FACE_TOL", _lit(packed.FACE_TOL)),
         ("XI_SCALE", _lit(packed.XI_SCALE)),
         ("XI_Q_LIMIT", _lit(packed.XI_Q_LIMIT)),
         ("FACE_B_Q", f"{packed.FACE_B_Q}"),

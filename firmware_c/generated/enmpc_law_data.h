@@ -37,7 +37,6 @@
 #define ENMPC_SYM_AXIS (0)
 #define ENMPC_SYM_NEGATE_MASK (0x0Bu)
 #define ENMPC_U_TOL_N (72.0)
-#define ENMPC_FACE_TOL (8.0)
 #define ENMPC_XI_SCALE (65536.0)
 #define ENMPC_XI_Q_LIMIT (16777216.0)
 #define ENMPC_FACE_B_Q (-262144)

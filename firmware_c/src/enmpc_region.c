@@ -25,12 +25,12 @@
 
 #include "enmpc_internal.h"
 
-/** sum A_i xi_i of stored face @p f (summed left to right, as the Python model does). */
-static double enmpc_face_dot(uint32_t f, const double xi[ENMPC_N_PARAMS])
+/** sum c_i xi_i of the first four entries of a stored row (a face or an output row), summed left
+ *  to right, as the Python model does. */
+static double enmpc_dot(const int16_t *c_p, const double xi[ENMPC_N_PARAMS])
 {
-    const int16_t *a_p = enmpc_face[f];
-    return ((((double)a_p[0] * xi[0]) + ((double)a_p[1] * xi[1])) + ((double)a_p[2] * xi[2]))
-           + ((double)a_p[3] * xi[3]);
+    return ((((double)c_p[0] * xi[0]) + ((double)c_p[1] * xi[1])) + ((double)c_p[2] * xi[2]))
+           + ((double)c_p[3] * xi[3]);
 }
 
 /** Test one row reference at the quantised point @p xq (xq[ENMPC_N_PARAMS] = ENMPC_FACE_B_Q).
@@ -126,7 +126,7 @@ static int32_t enmpc_tree_leaf_of(uint32_t root, const double xi[ENMPC_N_PARAMS]
         step++;
         if (f >= ENMPC_N_FACES) {
             next = (int32_t)node; /* malformed: ends the loop below */
-        } else if (enmpc_face_dot(f, xi) <= (4.0 * (double)enmpc_face[f][ENMPC_N_PARAMS])) {
+        } else if (enmpc_dot(enmpc_face[f], xi) <= (4.0 * (double)enmpc_face[f][ENMPC_N_PARAMS])) {
             next = (int32_t)enmpc_tree_lo[node];
         } else {
             next = (int32_t)enmpc_tree_hi[node];
@@ -226,9 +226,7 @@ void enmpc_affine_eval(uint32_t region, const double xi[ENMPC_N_PARAMS], double 
         const int32_t e = (k < ENMPC_N_UROWS) ? ((int32_t)enmpc_urow_exp[k] - ENMPC_UROW_EXP_MIN) : -1;
         if ((e >= 0) && (e < (int32_t)ENMPC_N_UROW_EXPS)) {
             const int16_t *q_p = enmpc_urow[k];
-            const double dot = (((((double)q_p[0] * xi[0]) + ((double)q_p[1] * xi[1])) + ((double)q_p[2] * xi[2]))
-                                + ((double)q_p[3] * xi[3]))
-                               + (double)q_p[ENMPC_N_PARAMS];
+            const double dot = enmpc_dot(q_p, xi) + (double)q_p[ENMPC_N_PARAMS];
             u[i] = dot * enmpc_urow_pow2[e]; /* exact: a power of two */
         } else {
             u[i] = NAN; /* malformed table: layer 3 rejects a non-finite control */
