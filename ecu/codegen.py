@@ -13,7 +13,8 @@ integer table in the smallest type that holds it. By default (``--search tree``)
 whose sequential search would evaluate more than ``--tree-rows`` half-planes gets a layer 2
 search tree split to that budget; ``--search sequential`` gives the smallest tables.
 
-Worst-case operation count: the k-d tree descent visits at most ``depth_max`` nodes
+Worst-case operation count: the k-d tree descent, from the node of x's cell in the entry
+grid (a fixed count of comparisons, one per grid line), visits at most ``depth_max`` nodes
 (one comparison each); in a partition searched sequentially at most the sum of its
 regions' rows are evaluated (every region tested in full, the match found in the last
 one); in a partition with a search tree, the largest over its leaves of the leaf's depth
@@ -57,7 +58,7 @@ class CodegenError(ValueError):
 class OperationCount:
     """Worst-case work of one evaluation, from the table structure."""
 
-    depth_max: int  # tree nodes visited on the longest root-to-leaf path
+    depth_max: int  # tree nodes visited on the longest path from an entry-grid cell's node
     rows_worst: int  # half-planes evaluated in the worst partition
     rows_per_region_max: int
     regions_per_partition_max: int
@@ -290,7 +291,7 @@ def generate(
     partitions = c.get(law, "partitions", "")
     if not isinstance(partitions, list) or not partitions:
         raise c.fail("partitions", "expected a non-empty list")
-    _, depth_max = _check_tree(c, c.get(law, "tree", ""), len(partitions))
+    _check_tree(c, c.get(law, "tree", ""), len(partitions))
 
     ctrl = c.get(law, "controller", "")
     if not isinstance(ctrl, dict) or set(ctrl) != set(CONTROLLER_KEYS):
@@ -330,26 +331,30 @@ def generate(
             raise CodegenError(str(exc)) from None
     pk = packed.pack(law_obj, search=search, tree_rows=tree_rows)
     o = pk.ops
+    depth_max = o.depth_max
+    grid_flops = pk.grid_line.size + 2 * N_PARAMS  # one comparison per line, the cell index
     ops = OperationCount(
         depth_max=depth_max,
         rows_worst=o.rows_worst,
         rows_per_region_max=o.rows_per_region_max,
         regions_per_partition_max=o.regions_per_partition_max,
-        flops_worst=depth_max * FLOPS_PER_NODE + o.rows_worst * FLOPS_PER_ROW + FLOPS_LAW,
+        flops_worst=grid_flops + depth_max * FLOPS_PER_NODE + o.rows_worst * FLOPS_PER_ROW + FLOPS_LAW,
     )
     n_nodes, n_part, n_reg = len(pk.tree_axis), len(pk.part_c), len(pk.region_urow)
     n_trees = int(np.sum(pk.part_tree_root >= 0))
     n_laws = len({tuple(int(k) for k in row) for row in pk.region_urow})
     n_leaves = len(pk.leaf_start) - 1
 
+    grid_dims = " x ".join(str(int(np.sum(v < packed.GRID_PAD)) + 1) for v in pk.grid_line)
     stats_comment = (
-        f" *   nodes {n_nodes}, partitions {n_part}, regions {n_reg}, faces {len(pk.face)} distinct\n"
+        f" *   entry grid {len(pk.grid_node)} cells ({grid_dims}), "
+        f"k-d nodes {n_nodes}, partitions {n_part}, regions {n_reg}, faces {len(pk.face)} distinct\n"
         f" *   ({len(pk.row_ref)} row references), affine laws {n_laws} distinct "
         f"({len(pk.urow)} distinct output rows)\n"
         f" *   layer 2: search tree in {n_trees} partitions ({len(pk.tree_face) if n_trees else 0} nodes, "
         f"{n_leaves} leaves), sequential in {n_part - n_trees}\n"
         f" * Worst-case operation count of one evaluation:\n"
-        f" *   tree nodes visited     <= {ops.depth_max}\n"
+        f" *   tree nodes visited     <= {ops.depth_max} (after the entry grid)\n"
         f" *   half-planes evaluated  <= {ops.rows_worst} "
         f"(<= {ops.rows_per_region_max} per region, <= {ops.regions_per_partition_max} regions)\n"
         f" *   arithmetic ops         <= {ops.flops_worst}\n"
@@ -369,6 +374,8 @@ def generate(
     defines = [
         ("N_PARAMS", f"{N_PARAMS}u"),
         ("N_OUTPUTS", f"{N_OUTPUTS}u"),
+        ("GRID_LINES", f"{pk.grid_line.shape[1]}u"),
+        ("N_GRID_CELLS", f"{len(pk.grid_node)}u"),
         ("N_NODES", f"{n_nodes}u"),
         ("N_PARTITIONS", f"{n_part}u"),
         ("N_REGIONS", f"{n_reg}u"),
@@ -403,6 +410,9 @@ def generate(
     h.append("\n")
     t = pk.tables()
     decls = [
+        ("grid_line", "[ENMPC_N_PARAMS][ENMPC_GRID_LINES]", "grid lines per axis, ascending; DBL_MAX pads"),
+        ("grid_stride", "[ENMPC_N_PARAMS]", "cell = sum stride * (lines x is beyond)"),
+        ("grid_node", "[ENMPC_N_GRID_CELLS]", "k-d node the descent starts from"),
         ("tree_axis", "[ENMPC_N_NODES]", "split axis per node, -1 for a leaf"),
         ("tree_split", "[ENMPC_N_NODES]", "go left if x[axis] <= split"),
         ("tree_left", "[ENMPC_N_NODES]", "left child, -1 for a leaf"),

@@ -28,6 +28,13 @@ whatever the units of the parameter (the speed axis is a hundred times wider tha
   within ``ZERO_N`` of 0 over the whole box (a wheel that does not brake) become exact zeros,
   and equal rows are stored once; ``urow_pow2`` holds ``2^e`` for the exponents used, so the C
   scales by an exact multiplication.
+- Layer 1: the k-d tree is entered through a grid. Its lines on each axis are the tree's
+  splits of its first ``D`` levels (``D`` the largest giving at most ``GRID_CELLS`` cells), and
+  each cell holds the deepest node whose box contains the cell: x's cell is found by counting,
+  per axis, the lines x lies beyond (``x > line``, the tree's own test, so a point on a line
+  goes where the tree sends it), with no branch, and the descent goes on from that node. Nodes
+  no cell starts at or below are not stored. On the committed law this replaces about six of
+  the seven nodes an average descent visited (each an unpredictable branch).
 - Layer 2: the regions of a partition are searched in stored order (``search="sequential"``,
   the compact form), or, with ``search="tree"`` (the default), partitions whose sequential
   search would evaluate more than ``tree_rows`` half-planes get a binary search tree over their
@@ -80,13 +87,15 @@ TREE_DEPTH_LIMIT = 24  # a search tree is never deeper (a fixed loop bound in th
 # A region goes to each side of a search-tree plane it extends beyond by more than this (units
 # of 1/Q, above the numerical error of its vertices).
 TREE_MARGIN = 1e-3
+GRID_CELLS = 1024  # layer 1 entry grid: at most this many cells (one byte each below 256 nodes)
+GRID_PAD = float(np.finfo(np.float64).max)  # pads an axis's grid lines: no finite x is beyond it
 
 
 @dataclass(frozen=True)
 class OperationCount:
     """Worst-case work of one evaluation, from the table structure."""
 
-    depth_max: int  # k-d tree nodes visited on the longest root-to-leaf path
+    depth_max: int  # k-d tree nodes visited on the longest path from an entry-grid cell's node
     rows_worst: int  # half-planes evaluated in the worst partition (search-tree tests included)
     rows_per_region_max: int
     regions_per_partition_max: int
@@ -106,7 +115,10 @@ class PackedLaw:
     swap: tuple[int, ...]
     u_lo: np.ndarray  # (4,) float64
     u_hi: np.ndarray
-    # layer 1: k-d tree
+    # layer 1: entry grid and k-d tree
+    grid_line: np.ndarray  # (4, lines) float64: per axis, ascending, padded with GRID_PAD
+    grid_stride: np.ndarray  # (4,): cell = sum stride_a * (lines of axis a that x is beyond)
+    grid_node: np.ndarray  # (cells,): the node the descent starts from
     tree_axis: np.ndarray  # int
     tree_split: np.ndarray  # float64
     tree_left: np.ndarray
@@ -142,6 +154,9 @@ class PackedLaw:
         return {
             name: getattr(self, name)
             for name in (
+                "grid_line",
+                "grid_stride",
+                "grid_node",
                 "tree_axis",
                 "tree_split",
                 "tree_left",
@@ -225,7 +240,9 @@ class PackedLaw:
         return u, part, reg, flags
 
     def _locate(self, xs: np.ndarray) -> np.ndarray:
-        node = np.zeros(len(xs), dtype=np.int64)
+        beyond = xs[:, :, None] > self.grid_line[None, :, :]  # (points, axis, line)
+        cell = beyond.sum(axis=2) @ self.grid_stride.astype(np.int64)
+        node = self.grid_node[cell].astype(np.int64)
         for _ in range(self.ops.depth_max):
             axis = self.tree_axis[node].astype(np.int64)
             inner = axis >= 0
@@ -372,9 +389,9 @@ def pack(law: artifact.Law, *, search: str = DEFAULT_SEARCH, tree_rows: int = TR
             rows_worst, cands_max = max(rows_worst, found[1]), max(cands_max, found[2])
 
     urow_exp = np.array([r[5] for r in urows], dtype=np.int8)
-    t = law.tree
+    grid = _EntryGrid(law.tree, GRID_CELLS)
     ops = OperationCount(
-        depth_max=t.depth_max() + 1,
+        depth_max=grid.depth_max,
         rows_worst=rows_worst,
         rows_per_region_max=max(
             region_row_start[r + 1] - region_row_start[r] for r in range(len(region_urow))
@@ -392,11 +409,14 @@ def pack(law: artifact.Law, *, search: str = DEFAULT_SEARCH, tree_rows: int = TR
         swap=tuple(sym.swap),
         u_lo=np.array(law.u_lo),
         u_hi=np.array(law.u_hi),
-        tree_axis=_smallest(t.axis),
-        tree_split=np.array(t.split, dtype=float),
-        tree_left=_smallest(t.left),
-        tree_right=_smallest(t.right),
-        tree_leaf=_smallest(t.leaf),
+        grid_line=grid.line,
+        grid_stride=_smallest(grid.stride),
+        grid_node=_smallest(grid.node),
+        tree_axis=_smallest(grid.axis),
+        tree_split=grid.split,
+        tree_left=_smallest(grid.left),
+        tree_right=_smallest(grid.right),
+        tree_leaf=_smallest(grid.leaf),
         part_c=part_c,
         part_s=part_s,
         part_region_start=_smallest(part_region_start),
@@ -418,6 +438,68 @@ def pack(law: artifact.Law, *, search: str = DEFAULT_SEARCH, tree_rows: int = TR
         ops=ops,
         search_depth=trees.depth,
     )
+
+
+class _EntryGrid:
+    """Layer 1 as stored: the entry grid over the k-d tree, and the nodes reachable from it.
+
+    Lines: per axis, the distinct splits of the tree's nodes above depth ``D``, for the largest
+    ``D`` with at most ``max_cells`` cells. A cell (open below, closed above on each axis, as the
+    tree's ``x <= split`` test) starts at the deepest node containing it: the descent from the
+    root would pass exactly the nodes above it, on the side of each that the cell is on. The
+    nodes kept are those reachable from a cell's node, renumbered in their order (children still
+    after their parent).
+    """
+
+    def __init__(self, t: artifact.Tree, max_cells: int) -> None:
+        axis, split = np.array(t.axis), np.array(t.split, dtype=float)
+        left, right = np.array(t.left), np.array(t.right)
+        depth = np.zeros(len(axis), dtype=np.int64)
+        for i in np.flatnonzero(axis >= 0):  # children have larger indices than their parent
+            depth[left[i]] = depth[right[i]] = depth[i] + 1
+        lines = [np.zeros(0)] * NP
+        for d in range(1, int(depth.max()) + 1):
+            more = [np.unique(split[(axis == a) & (depth < d)]) for a in range(NP)]
+            if math.prod(len(v) + 1 for v in more) > max_cells:
+                break
+            lines = more
+        dims = [len(v) + 1 for v in lines]
+        width = max(1, max(len(v) for v in lines))
+        self.line = np.full((NP, width), GRID_PAD)
+        for a, v in enumerate(lines):
+            self.line[a, : len(v)] = v
+        self.stride = np.array([math.prod(dims[a + 1 :]) for a in range(NP)], dtype=np.int64)
+        edges = [np.r_[-np.inf, v, np.inf] for v in lines]
+        start = np.zeros(math.prod(dims), dtype=np.int64)
+        for cell in range(len(start)):
+            idx = [(cell // int(self.stride[a])) % dims[a] for a in range(NP)]
+            n = 0
+            while axis[n] >= 0:
+                a = axis[n]
+                if edges[a][idx[a] + 1] <= split[n]:
+                    n = left[n]
+                elif edges[a][idx[a]] >= split[n]:
+                    n = right[n]
+                else:
+                    break
+            start[cell] = n
+        keep = np.zeros(len(axis), dtype=bool)
+        keep[start] = True
+        for i in range(len(axis)):  # a kept node keeps its children
+            if keep[i] and axis[i] >= 0:
+                keep[left[i]] = keep[right[i]] = True
+        new = np.cumsum(keep) - 1
+        below = np.zeros(len(axis), dtype=np.int64)  # nodes on the longest path down from a node
+        for i in range(len(axis) - 1, -1, -1):
+            below[i] = 1 + (max(below[left[i]], below[right[i]]) if axis[i] >= 0 else 0)
+        self.node = new[start]
+        self.depth_max = int(below[start].max())
+        inner = axis[keep] >= 0
+        self.axis = axis[keep]
+        self.split = np.where(inner, split[keep], 0.0)
+        self.left = np.where(inner, new[left[keep]], -1)
+        self.right = np.where(inner, new[right[keep]], -1)
+        self.leaf = np.array(t.leaf)[keep]
 
 
 def _by_volume(part: artifact.Partition) -> list[int]:

@@ -3,7 +3,8 @@
  * @brief Explicit NMPC vehicle stability controller: public interface.
  *
  * The law is evaluated in three layers (seed paper, Section 4.2):
- *  1. descent of the k-d tree to the orthogonal partition that holds x_p;
+ *  1. descent of the k-d tree to the orthogonal partition that holds x_p (entered
+ *     through a grid over the tree's first levels);
  *  2. the polyhedral critical region of that partition that holds x_p (a
  *     sequential search, or a binary search tree over the partition's faces)
  *     and evaluation of the region's affine law u = F x_p + g;

@@ -9,7 +9,7 @@
 
 #include "enmpc.h"
 
-/** Layer 1: descend the k-d tree.
+/** Layer 1: descend the k-d tree from the node of x's entry-grid cell.
  *  @param x        point in the explored half of the box
  *  @param nodes_p  incremented by the number of nodes visited
  *  @return the partition index, or -1 if the tree is malformed at this point. */

@@ -47,10 +47,12 @@ def test_output_is_deterministic_and_location_free(tmp_path):
 
 def test_indices_are_integer_arrays_in_the_smallest_type():
     gen = codegen.generate_file(GOLDEN_LAW)
-    for name in ("tree_axis", "tree_left", "tree_right", "tree_leaf"):
+    for name in ("tree_axis", "tree_left", "tree_right"):
         assert re.search(rf"extern const int8_t enmpc_{name}\[", gen.header), name
-    for name in ("part_region_start", "region_row_start", "row_ref", "region_urow"):
+    # the entry grid holds every split of this tree: only leaves are stored, no -1 in tree_leaf
+    for name in ("grid_stride", "grid_node", "tree_leaf", "part_region_start", "region_row_start", "row_ref"):
         assert re.search(rf"extern const uint8_t enmpc_{name}\[", gen.header), name
+    assert re.search(r"extern const uint8_t enmpc_region_urow\[", gen.header)
     for name in ("face", "urow"):
         assert re.search(rf"extern const int16_t enmpc_{name}\[", gen.header), name
     assert "extern const double enmpc_tree_split[" in gen.header
@@ -69,7 +71,8 @@ def test_deduplication_and_operation_count():
     assert gen.n_row_refs == sum(rows)
     assert gen.n_halfplanes <= 3 * len(law.partitions) < sum(rows)
     assert gen.n_laws < law.n_regions  # the zero law appears in many regions
-    assert gen.ops.depth_max == law.tree.depth_max() + 1  # nodes visited = edges + 1
+    # the entry grid holds every split of this small tree: x's cell is a leaf, one node visited
+    assert gen.ops.depth_max == 1 < law.tree.depth_max() + 1
     assert gen.ops.rows_worst == max(sum(len(r.b) for r in p.regions) for p in law.partitions)
     assert gen.ops.regions_per_partition_max == max(len(p.regions) for p in law.partitions)
     assert f"#define ENMPC_ROWS_WORST ({gen.ops.rows_worst}u)" in gen.header
@@ -176,4 +179,4 @@ def test_module_entry_point(tmp_path):
         cwd=REPO,
     )
     summary = json.loads(proc.stdout)
-    assert summary["law_hash"] == artifact.synthetic_law().law_hash and summary["ops"]["depth_max"] == 3
+    assert summary["law_hash"] == artifact.synthetic_law().law_hash and summary["ops"]["depth_max"] == 1

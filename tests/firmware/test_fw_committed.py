@@ -40,6 +40,11 @@ def test_generated_tables_are_current(law, gen):
     )
 
 
+def test_entry_grid_shortens_the_descent(law, gen):
+    assert gen.ops.depth_max < law.tree.depth_max() + 1
+    assert "extern const uint8_t enmpc_grid_node[" in gen.header  # one byte per cell
+
+
 def test_library_describes_the_law(law, fw):
     assert fw.info["n_regions"] == law.n_regions and fw.info["n_partitions"] == len(law.partitions)
 

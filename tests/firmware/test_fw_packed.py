@@ -97,3 +97,50 @@ def test_a_point_on_a_stored_face_is_inside_it_from_both_sides():
             xq = np.clip(xi * packed.XI_SCALE, -packed.XI_Q_LIMIT, packed.XI_Q_LIMIT).astype(np.int64)
             refs = np.array([f << 1, (f << 1) | 1])
             assert not pk._outside(refs, xq[None, :]).any(), (f, xi)
+
+
+def _descend(axis, split, left, right, leaf, node: int, x: np.ndarray) -> tuple[int, int]:
+    """The k-d descent from ``node``: (partition, nodes visited)."""
+    visited = 1
+    while axis[node] >= 0:
+        node = left[node] if x[axis[node]] <= split[node] else right[node]
+        visited += 1
+    return int(leaf[node]), visited
+
+
+@pytest.mark.parametrize("max_cells", [1, 3, 16, 200, packed.GRID_CELLS])
+def test_entry_grid_starts_the_descent_where_the_root_descent_passes(max_cells):
+    """From the node of x's grid cell the descent reaches the partition the whole tree gives,
+    at random points and on every grid line (and one ulp either side), in fewer nodes."""
+    law = random_law(seed=3, depth=5, cuts=2)
+    t = law.tree
+    g = packed._EntryGrid(t, max_cells)
+    assert len(g.node) <= max_cells and g.line.shape[0] == 4
+    rng = np.random.default_rng(1)
+    lo, hi = np.array(law.explored_lo), np.array(law.explored_hi)
+    x = rng.uniform(lo, hi, (3000, 4))
+    lines = [(a, v) for a in range(4) for v in g.line[a] if v != packed.GRID_PAD]
+    for a, v in lines:
+        for w in (np.nextafter(v, -np.inf), v, np.nextafter(v, np.inf)):
+            pts = rng.uniform(lo, hi, (5, 4))
+            pts[:, a] = w
+            x = np.vstack([x, pts])
+    deepest = 0
+    for p in x:
+        cell = int(np.sum(p[:, None] > g.line, axis=1) @ g.stride)
+        got, visited = _descend(g.axis, g.split, g.left, g.right, g.leaf, int(g.node[cell]), p)
+        want, root_visited = _descend(t.axis, t.split, t.left, t.right, t.leaf, 0, p)
+        assert got == want == law.evaluate(p).partition
+        assert visited <= root_visited
+        deepest = max(deepest, visited)
+    assert deepest <= g.depth_max <= t.depth_max() + 1
+    if max_cells == 1:  # no grid: the whole tree, from the root
+        assert len(g.axis) == len(t.axis) and g.depth_max == t.depth_max() + 1
+    # every stored node is reached from some cell, children after their parent
+    reached = set(int(n) for n in g.node)
+    for i in range(len(g.axis)):
+        if i in reached and g.axis[i] >= 0:
+            assert g.left[i] > i and g.right[i] > i
+            reached |= {int(g.left[i]), int(g.right[i])}
+    assert reached == set(range(len(g.axis)))
+
