@@ -159,18 +159,19 @@ class _Checker:
         return list(value)
 
 
-def _check_tree(c: _Checker, tree: dict, n_partitions: int) -> tuple[dict[str, list], int]:
+def _check_tree(c: _Checker, tree: dict, n_partitions: int) -> None:
+    """Every node reachable once from the root, children after parents, each partition one leaf."""
     cols = {k: c.get(tree, k, "tree.") for k in ("axis", "split", "left", "right", "leaf")}
     n = len(cols["axis"]) if isinstance(cols["axis"], list) else 0
     if n == 0:
         raise c.fail("tree.axis", "the tree has no nodes")
     t = {k: c.ints(cols[k], n, f"tree.{k}") for k in ("axis", "left", "right", "leaf")}
     t["split"] = c.floats(cols["split"], n, "tree.split")
-    depth = [0] * n
-    depth[0] = 1
+    reached = [False] * n
+    reached[0] = True
     leaves_seen: set[int] = set()
     for i in range(n):
-        if depth[i] == 0:
+        if not reached[i]:
             raise c.fail(f"tree node {i}", "not reachable from the root")
         axis, left, right, leaf = t["axis"][i], t["left"][i], t["right"][i], t["leaf"][i]
         if axis == -1:
@@ -187,15 +188,14 @@ def _check_tree(c: _Checker, tree: dict, n_partitions: int) -> tuple[dict[str, l
             for side, child in (("left", left), ("right", right)):
                 if not i < child < n:
                     raise c.fail(f"tree.{side}[{i}]", f"child {child} must be in ({i}, {n})")
-                if depth[child] != 0:
+                if reached[child]:
                     raise c.fail(f"tree.{side}[{i}]", f"node {child} has two parents")
-                depth[child] = depth[i] + 1
+                reached[child] = True
         else:
             raise c.fail(f"tree.axis[{i}]", f"axis {axis} is neither -1 nor in [0, {N_PARAMS})")
     if len(leaves_seen) != n_partitions:
         missing = sorted(set(range(n_partitions)) - leaves_seen)[:5]
         raise c.fail("tree.leaf", f"partitions {missing} are not leaves of the tree")
-    return t, max(depth)
 
 
 def _check_law(c: _Checker, law: dict) -> None:

@@ -33,8 +33,8 @@ whatever the units of the parameter (the speed axis is a hundred times wider tha
   each cell holds the deepest node whose box contains the cell: x's cell is found by counting,
   per axis, the lines x lies beyond (``x > line``, the tree's own test, so a point on a line
   goes where the tree sends it), with no branch, and the descent goes on from that node. Nodes
-  no cell starts at or below are not stored. On the committed law this replaces about six of
-  the seven nodes an average descent visited (each an unpredictable branch).
+  no cell starts at or below are not stored. On the committed law a descent visits 1.03 nodes
+  on average over the envelope points (7.2 from the root) and at most 5 (13).
 - Layer 2: the regions of a partition are searched in stored order (``search="sequential"``,
   the compact form), or, with ``search="tree"`` (the default), partitions whose sequential
   search would evaluate more than ``tree_rows`` half-planes get a binary search tree over their
