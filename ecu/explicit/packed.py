@@ -23,11 +23,14 @@ whatever the units of the parameter (the speed axis is a hundred times wider tha
   narrow may open, and a point there gets no output (the previous control). On the committed
   law the tables have exactly the artifact's holes (21 of 40,000 random points in both).
 - An output row ``u_j = f . xi + g`` is stored as int16 ``q`` with a power-of-two exponent
-  ``e`` (int8): ``u_j = (sum q_i xi_i + q_g) * 2^e``; the exponent gives each row the full
-  16 bits (error <= 2^-15 of the row's largest coefficient per term). Rows whose value stays
-  within ``ZERO_N`` of 0 over the whole box (a wheel that does not brake) become exact zeros,
-  and equal rows are stored once; ``urow_pow2`` holds ``2^e`` for the exponents used, so the C
-  scales by an exact multiplication.
+  ``e``: ``u_j = (sum q_i xi_i + q_g) * 2^e``; the exponent gives each row the full 16 bits
+  (error <= 2^-15 of the row's largest coefficient per term). Rows whose value stays within
+  ``ZERO_N`` of 0 over the whole box (a wheel that does not brake) become exact zeros, and
+  equal rows are stored once. A region refers to a row by ``(e - urow_exp_min) << bits | row``
+  in 16 bits: the row index takes the bits the number of rows needs, the exponent the rest,
+  and a row whose exponent would be lower than those bits reach is stored at the lowest one
+  (error <= 2^(urow_exp_min - 1) N per term: 0.004 N on the committed law, where 176 of 5,665
+  rows are). ``urow_pow2`` holds ``2^e``, so the C scales by an exact multiplication.
 - Layer 1: the k-d tree is entered through a grid. Its lines on each axis are the tree's
   splits of its first ``D`` levels (``D`` the largest giving at most ``GRID_CELLS`` cells), and
   each cell holds the deepest node whose box contains the cell: x's cell is found by counting,
@@ -39,7 +42,9 @@ whatever the units of the parameter (the speed axis is a hundred times wider tha
   the compact form), or, with ``search="tree"`` (the default), partitions whose sequential
   search would evaluate more than ``tree_rows`` half-planes get a binary search tree over their
   stored faces (Tondel, Johansen and Bemporad 2003), split until every leaf's tests plus its
-  candidates' rows are within ``tree_rows``; a leaf lists its candidate regions in stored order.
+  candidates' rows are within ``tree_rows``; a leaf lists its candidate regions in stored order,
+  as steps from one to the next (the first from region 0), so that a byte holds each while no
+  step exceeds 255 (on the committed law none does).
   Splitting further costs memory fast: the faces of an mp-QP partition cut through most of its
   regions, so each region is listed in many leaves (``tree_rows=0``, trees down to single
   regions, takes many times the sequential tables).
@@ -131,11 +136,11 @@ class PackedLaw:
     # regions
     region_row_start: np.ndarray  # (R + 1,) into row_ref
     row_ref: np.ndarray  # (face << 1) | negate
-    region_urow: np.ndarray  # (R, 4): the region's output rows, into urow
+    region_urow: np.ndarray  # (R, 4): the region's output rows, (e - urow_exp_min) << urow_bits | row
     region_source: np.ndarray  # (R,) the region's index in its partition in the artifact (not stored)
     face: np.ndarray  # (H, 5) int16: A (4), B
     urow: np.ndarray  # (K, 5) int16: q (4), q_g
-    urow_exp: np.ndarray  # (K,) int8
+    urow_bits: int  # bits of the row index in a region_urow entry
     urow_exp_min: int
     urow_pow2: np.ndarray  # 2^e for e = urow_exp_min, urow_exp_min + 1, ... (float64, exact)
     # layer 2 search trees
@@ -143,8 +148,10 @@ class PackedLaw:
     tree_face: np.ndarray  # face tested per node: sum A_i xi_i <= 4 B goes left
     tree_lo: np.ndarray  # child node (global index), or ~leaf if < 0
     tree_hi: np.ndarray
-    leaf_start: np.ndarray  # (leaves + 1,) into leaf_cand
-    leaf_cand: np.ndarray  # candidate regions (index inside the partition), ascending per leaf
+    leaf_start: np.ndarray  # (leaves + 1,) into leaf_step
+    # candidate regions (index inside the partition), ascending per leaf, as steps: a leaf's k-th
+    # candidate is the sum of its first k + 1 steps
+    leaf_step: np.ndarray
     ops: OperationCount
     search_depth: int  # search-tree node tests on the longest path (0: no tree)
 
@@ -170,14 +177,13 @@ class PackedLaw:
                 "region_urow",
                 "face",
                 "urow",
-                "urow_exp",
                 "urow_pow2",
                 "part_tree_root",
                 "tree_face",
                 "tree_lo",
                 "tree_hi",
                 "leaf_start",
-                "leaf_cand",
+                "leaf_step",
             )
         }
 
@@ -280,8 +286,9 @@ class PackedLaw:
             leaf = self._tree_leaf(root, xi)
             allowed = np.zeros_like(holds)
             for lf in np.unique(leaf):
-                cand = self.leaf_cand[self.leaf_start[lf] : self.leaf_start[lf + 1]]
-                allowed[np.ix_(leaf == lf, cand.astype(np.int64))] = True
+                steps = self.leaf_step[self.leaf_start[lf] : self.leaf_start[lf + 1]]
+                cand = np.cumsum(steps, dtype=np.int64)
+                allowed[np.ix_(leaf == lf, cand)] = True
             holds &= allowed
         first = np.argmax(holds, axis=1)
         return np.where(holds.any(axis=1), first, -1)
@@ -302,10 +309,9 @@ class PackedLaw:
         return leaf
 
     def _affine(self, regions: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        rows = self.region_urow[regions].astype(np.int64)  # (n, 4)
-        q = self.urow[rows].astype(float)  # (n, 4, 5)
-        e = self.urow_exp[rows].astype(np.int64)
-        return np.ldexp(_dot(q, xi[:, None, :]) + q[..., 4], e)
+        refs = self.region_urow[regions].astype(np.int64)  # (n, 4)
+        q = self.urow[refs & ((1 << self.urow_bits) - 1)].astype(float)  # (n, 4, 5)
+        return (_dot(q, xi[:, None, :]) + q[..., 4]) * self.urow_pow2[refs >> self.urow_bits]
 
 
 def _dot(c: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -330,9 +336,7 @@ def pack(law: artifact.Law, *, search: str = DEFAULT_SEARCH, tree_rows: int = TR
     refs: list[int] = []  # (raw face << 1) | negate
     face_part: list[int] = []
     region_row_start, part_region_start = [0], [0]
-    urow_key: dict[tuple[int, ...], int] = {}
-    urows: list[tuple[int, ...]] = []
-    region_urow: list[list[int]] = []
+    raw_urows: list[np.ndarray] = []  # each region's output rows (f, g) in xi, before storage
     region_source: list[int] = []
     for p, part in enumerate(law.partitions):
         lo, hi = np.array(part.lo), np.array(part.hi)
@@ -360,12 +364,8 @@ def pack(law: artifact.Law, *, search: str = DEFAULT_SEARCH, tree_rows: int = TR
                 face_part.append(p)
                 refs.append(((len(faces) - 1) << 1) | int(neg))
             region_row_start.append(len(refs))
-            rows = []
-            for j in range(NU):
-                fn, gn = reg.F[j] / s, reg.F[j] @ c + reg.g[j]
-                rows.append(_urow(urow_key, urows, fn, gn))
-            region_urow.append(rows)
-        part_region_start.append(len(region_urow))
+            raw_urows.extend(np.r_[reg.F[j] / s, reg.F[j] @ c + reg.g[j]] for j in range(NU))
+        part_region_start.append(len(raw_urows) // NU)
 
     face_of, face_table = _merge_faces(faces, face_part)
     row_ref = np.array([(int(face_of[r >> 1]) << 1) | (r & 1) for r in refs], dtype=np.int64)
@@ -388,13 +388,14 @@ def pack(law: artifact.Law, *, search: str = DEFAULT_SEARCH, tree_rows: int = TR
             part_tree_root[p] = found[0]
             rows_worst, cands_max = max(rows_worst, found[1]), max(cands_max, found[2])
 
-    urow_exp = np.array([r[5] for r in urows], dtype=np.int8)
+    urows = _OutputRows(raw_urows)
+    region_urow = urows.refs.reshape(-1, NU)
     grid = _EntryGrid(law.tree, GRID_CELLS)
     ops = OperationCount(
         depth_max=grid.depth_max,
         rows_worst=rows_worst,
         rows_per_region_max=max(
-            region_row_start[r + 1] - region_row_start[r] for r in range(len(region_urow))
+            region_row_start[r + 1] - region_row_start[r] for r in range(len(region_source))
         ),
         regions_per_partition_max=max(len(p.regions) for p in law.partitions),
         candidates_max=cands_max,
@@ -425,16 +426,16 @@ def pack(law: artifact.Law, *, search: str = DEFAULT_SEARCH, tree_rows: int = TR
         region_urow=_smallest(region_urow),
         region_source=np.array(region_source, dtype=np.int64),
         face=face_table.astype(np.int16),
-        urow=np.array([r[:5] for r in urows], dtype=np.int16).reshape(-1, NP + 1),
-        urow_exp=urow_exp,
-        urow_exp_min=int(urow_exp.min()),
-        urow_pow2=np.ldexp(1.0, np.arange(int(urow_exp.min()), int(urow_exp.max()) + 1)),
+        urow=urows.q,
+        urow_bits=urows.bits,
+        urow_exp_min=urows.exp_min,
+        urow_pow2=np.ldexp(1.0, np.arange(urows.exp_min, urows.exp_max + 1)),
         part_tree_root=_smallest(part_tree_root),
         tree_face=_smallest(trees.face or [0]),
         tree_lo=_smallest(trees.lo or [-1]),
         tree_hi=_smallest(trees.hi or [-1]),
         leaf_start=_smallest(trees.leaf_start),
-        leaf_cand=_smallest(trees.cand or [0]),
+        leaf_step=_smallest(trees.steps() or [0]),
         ops=ops,
         search_depth=trees.depth,
     )
@@ -531,22 +532,45 @@ def _smallest(values) -> np.ndarray:
     raise ValueError(f"index range [{lo}, {hi}] does not fit 32 bits")
 
 
-def _urow(index: dict, urows: list, f: np.ndarray, g: float) -> int:
-    """The stored output row for ``u = f . xi + g`` (int16 mantissas, shared exponent)."""
-    coeffs = np.r_[f, g]
-    if np.sum(np.abs(coeffs)) < ZERO_N:
-        key: tuple[int, ...] = (0,) * (NP + 2)
-    else:
-        e = math.frexp(float(np.max(np.abs(coeffs))))[1] - 15  # max |coeff| / 2^e in [2^14, 2^15)
-        q = np.rint(np.ldexp(coeffs, -e)).astype(np.int64)
-        if np.any(np.abs(q) > Q):
-            e += 1
-            q = np.rint(np.ldexp(coeffs, -e)).astype(np.int64)
-        key = (*(int(v) for v in q), int(e))
-    if key not in index:
-        index[key] = len(urows)
-        urows.append(key)
-    return index[key]
+class _OutputRows:
+    """The distinct stored output rows and each raw row's 16-bit reference (see the module doc)."""
+
+    def __init__(self, raw: list[np.ndarray]) -> None:
+        nominal = [self._exponent(c) for c in raw]  # None: a zero row
+        n_distinct = len({self._key(c, e) for c, e in zip(raw, nominal, strict=True)})
+        self.bits = max(1, (n_distinct - 1).bit_length())
+        if self.bits > 15:
+            raise ValueError(f"{n_distinct} distinct output rows: a 16-bit reference holds 32,768")
+        used = [e for e in nominal if e is not None] or [0]
+        self.exp_max = max(used)
+        self.exp_min = max(min(used), self.exp_max - (1 << (16 - self.bits)) + 1)
+        index: dict[tuple[int, ...], int] = {}
+        rows: list[tuple[int, ...]] = []
+        refs = []
+        for c, e in zip(raw, nominal, strict=True):
+            e = self.exp_min if e is None else max(e, self.exp_min)
+            key = self._key(c, e)
+            if key not in index:
+                index[key] = len(rows)
+                rows.append(key)
+            refs.append(((e - self.exp_min) << self.bits) | index[key])
+        self.q = np.array(rows, dtype=np.int16).reshape(-1, NP + 1)
+        self.refs = np.array(refs, dtype=np.int64)
+
+    @staticmethod
+    def _exponent(c: np.ndarray) -> int | None:
+        """The exponent that gives the row's largest coefficient 15 bits (None: a zero row)."""
+        if np.sum(np.abs(c)) < ZERO_N:
+            return None
+        e = math.frexp(float(np.max(np.abs(c))))[1] - 15  # max |c| / 2^e in [2^14, 2^15)
+        return e + 1 if np.any(np.abs(np.rint(np.ldexp(c, -e))) > Q) else e
+
+    @staticmethod
+    def _key(c: np.ndarray, e: int | None) -> tuple[int, ...]:
+        """The int16 mantissas of row ``c`` at exponent ``e`` (all zero for a zero row)."""
+        if e is None or np.sum(np.abs(c)) < ZERO_N:
+            return (0,) * (NP + 1)
+        return tuple(int(v) for v in np.rint(np.ldexp(c, -e)))
 
 
 def _merge_faces(faces: list[np.ndarray], face_part: list[int]) -> tuple[np.ndarray, np.ndarray]:
@@ -621,6 +645,13 @@ class _TreeTable:
         self.leaf_start = [0]
         self.cand: list[int] = []
         self.depth = 0
+
+    def steps(self) -> list[int]:
+        """The leaves' candidates as steps from the previous one (the first from 0)."""
+        out: list[int] = []
+        for a, b in zip(self.leaf_start[:-1], self.leaf_start[1:], strict=True):
+            out.extend(np.diff(self.cand[a:b], prepend=0).tolist())
+        return out
 
     def build(
         self, region_rows: list[np.ndarray], face_table: np.ndarray, budget: int

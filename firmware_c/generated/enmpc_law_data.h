@@ -9,7 +9,7 @@
  *   tree nodes visited     <= 5 (after the entry grid)
  *   half-planes evaluated  <= 250 (<= 49 per region, <= 277 regions)
  *   arithmetic ops         <= 2835
- * Table bytes as stored (16-bit faces and laws): 260671
+ * Table bytes as stored (16-bit faces and laws): 246602
  */
 #ifndef ENMPC_LAW_DATA_H
 #define ENMPC_LAW_DATA_H
@@ -43,8 +43,9 @@
 #define ENMPC_XI_Q_LIMIT (16777216.0)
 #define ENMPC_FACE_B_Q (-262144)
 #define ENMPC_FACE_TOL_Q (524288)
-#define ENMPC_UROW_EXP_MIN (-14)
-#define ENMPC_N_UROW_EXPS (15u)
+#define ENMPC_UROW_BITS (13u)
+#define ENMPC_UROW_EXP_MIN (-7)
+#define ENMPC_N_UROW_EXPS (8u)
 #define ENMPC_N_TREE_NODES (354u)
 #define ENMPC_N_LEAVES (373u)
 #define ENMPC_N_LEAF_CANDS (8348u)
@@ -85,17 +86,16 @@ extern const float enmpc_part_s[ENMPC_N_PARTITIONS][ENMPC_N_PARAMS]; /**< 1 / ha
 extern const uint16_t enmpc_part_region_start[ENMPC_N_PARTITIONS + 1u]; /**< first region of each partition */
 extern const uint16_t enmpc_region_row_start[ENMPC_N_REGIONS + 1u]; /**< first row reference of each region */
 extern const uint16_t enmpc_row_ref[ENMPC_N_ROW_REFS]; /**< (face << 1) | negate */
-extern const uint16_t enmpc_region_urow[ENMPC_N_REGIONS][ENMPC_N_OUTPUTS]; /**< output rows of each region's affine law */
+extern const uint16_t enmpc_region_urow[ENMPC_N_REGIONS][ENMPC_N_OUTPUTS]; /**< output rows: e << ENMPC_UROW_BITS | row */
 extern const int16_t enmpc_face[ENMPC_N_FACES][ENMPC_N_PARAMS + 1u]; /**< faces sum A_i xi_i <= 4 B: A, B */
 extern const int16_t enmpc_urow[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u]; /**< output rows u = (q . xi + q_g) 2^e: q, q_g */
-extern const int8_t enmpc_urow_exp[ENMPC_N_UROWS]; /**< exponent e of each output row */
-extern const double enmpc_urow_pow2[ENMPC_N_UROW_EXPS]; /**< 2^e for e = ENMPC_UROW_EXP_MIN, ... */
+extern const double enmpc_urow_pow2[ENMPC_N_UROW_EXPS]; /**< 2^(ENMPC_UROW_EXP_MIN + e) */
 extern const int16_t enmpc_part_tree_root[ENMPC_N_PARTITIONS]; /**< search tree root, -1: sequential */
 extern const uint16_t enmpc_tree_face[ENMPC_N_TREE_NODES]; /**< face tested: sum A_i xi_i <= 4 B goes to lo */
 extern const int16_t enmpc_tree_lo[ENMPC_N_TREE_NODES]; /**< child node, or ~leaf if < 0 */
 extern const int16_t enmpc_tree_hi[ENMPC_N_TREE_NODES]; /**< child node, or ~leaf if < 0 */
 extern const uint16_t enmpc_leaf_start[ENMPC_N_LEAVES + 1u]; /**< first candidate of each leaf */
-extern const uint16_t enmpc_leaf_cand[ENMPC_N_LEAF_CANDS]; /**< candidate regions (index in the partition) */
+extern const uint8_t enmpc_leaf_step[ENMPC_N_LEAF_CANDS]; /**< candidate regions in the partition, as steps from the last */
 extern const double enmpc_box_lo[ENMPC_N_PARAMS]; /**< full parameter box */
 extern const double enmpc_box_hi[ENMPC_N_PARAMS]; /**< full parameter box */
 extern const double enmpc_half_lo[ENMPC_N_PARAMS]; /**< explored half of the box */

@@ -13,12 +13,14 @@
  *    tests use xi in double: x goes to lo when sum A_i xi_i <= 4 B;
  *    a region refers to each of its faces by (face << 1) | negate, so the face two
  *    neighbouring regions share is stored once;
- *  - an output row is int16 (q_0..q_3, q_g) with an int8 exponent e:
- *    u = (sum q_i xi_i + q_g) * 2^e (2^e read from enmpc_urow_pow2, exact).
+ *  - an output row is int16 (q_0..q_3, q_g); a region refers to it with its exponent,
+ *    (e << ENMPC_UROW_BITS) | row: u = (sum q_i xi_i + q_g) * 2^(ENMPC_UROW_EXP_MIN + e)
+ *    (read from enmpc_urow_pow2: an exact multiplication).
  *
  * Per partition the generator chose a sequential search of the regions in stored
  * order, or a binary search tree over the partition's faces (Tondel, Johansen and
- * Bemporad 2003) whose leaf lists the candidate regions, checked in stored order.
+ * Bemporad 2003) whose leaf lists the candidate regions, checked in stored order (stored
+ * as the steps from one candidate to the next, a byte each on the committed law).
  * Both return the first region (of all, or of the leaf's candidates) that holds x.
  */
 #include <math.h>
@@ -155,9 +157,12 @@ static int32_t enmpc_search_tree(uint32_t root, uint32_t first, uint32_t last, c
         const uint32_t c_first = (uint32_t)enmpc_leaf_start[leaf];
         const uint32_t c_last = (uint32_t)enmpc_leaf_start[leaf + 1];
         uint32_t i = 0u;
+        uint32_t cand = 0u; /* the candidate, in the partition: the sum of the steps so far */
         while ((found < 0) && (i < ENMPC_LEAF_CANDS_MAX) && ((c_first + i) < c_last)
                && ((c_first + i) < ENMPC_N_LEAF_CANDS)) {
-            const uint32_t r = first + (uint32_t)enmpc_leaf_cand[c_first + i];
+            uint32_t r;
+            cand += (uint32_t)enmpc_leaf_step[c_first + i];
+            r = first + cand;
             if ((r < last) && (enmpc_region_holds(r, xq, rows_p) != 0)) {
                 found = (int32_t)r;
             } else {
@@ -222,9 +227,10 @@ void enmpc_affine_eval(uint32_t region, const double xi[ENMPC_N_PARAMS], double 
     uint32_t i;
 
     for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
-        const uint32_t k = (region < ENMPC_N_REGIONS) ? (uint32_t)enmpc_region_urow[region][i] : ENMPC_N_UROWS;
-        const int32_t e = (k < ENMPC_N_UROWS) ? ((int32_t)enmpc_urow_exp[k] - ENMPC_UROW_EXP_MIN) : -1;
-        if ((e >= 0) && (e < (int32_t)ENMPC_N_UROW_EXPS)) {
+        const uint32_t ref = (region < ENMPC_N_REGIONS) ? (uint32_t)enmpc_region_urow[region][i] : UINT32_MAX;
+        const uint32_t k = ref & ((1u << ENMPC_UROW_BITS) - 1u);
+        const uint32_t e = ref >> ENMPC_UROW_BITS;
+        if ((k < ENMPC_N_UROWS) && (e < ENMPC_N_UROW_EXPS)) {
             const int16_t *q_p = enmpc_urow[k];
             const double dot = enmpc_dot(q_p, xi) + (double)q_p[ENMPC_N_PARAMS];
             u[i] = dot * enmpc_urow_pow2[e]; /* exact: a power of two */

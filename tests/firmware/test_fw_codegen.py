@@ -52,7 +52,8 @@ def test_indices_are_integer_arrays_in_the_smallest_type():
     # the entry grid holds every split of this tree: only leaves are stored, no -1 in tree_leaf
     for name in ("grid_stride", "grid_node", "tree_leaf", "part_region_start", "region_row_start", "row_ref"):
         assert re.search(rf"extern const uint8_t enmpc_{name}\[", gen.header), name
-    assert re.search(r"extern const uint8_t enmpc_region_urow\[", gen.header)
+    # an output-row reference carries the row's exponent above its 5-bit index: 16 bits here
+    assert re.search(r"extern const uint16_t enmpc_region_urow\[", gen.header)
     for name in ("face", "urow"):
         assert re.search(rf"extern const int16_t enmpc_{name}\[", gen.header), name
     assert "extern const double enmpc_tree_split[" in gen.header
@@ -102,7 +103,7 @@ def test_search_trees_stop_at_the_row_budget(tree_rows):
         if pk.part_tree_root[p] >= 0:
             assert seq_rows > tree_rows, f"partition {p}: a tree where {seq_rows} rows fit the budget"
     assert pk.ops.rows_worst <= max(tree_rows, full.ops.rows_worst) < seq.ops.rows_worst
-    assert len(pk.tree_face) <= len(full.tree_face) and len(pk.leaf_cand) <= len(full.leaf_cand)
+    assert len(pk.tree_face) <= len(full.tree_face) and len(pk.leaf_step) <= len(full.leaf_step)
 
 
 def test_bad_tree_rows_is_refused():

@@ -144,3 +144,26 @@ def test_entry_grid_starts_the_descent_where_the_root_descent_passes(max_cells):
             reached |= {int(g.left[i]), int(g.right[i])}
     assert reached == set(range(len(g.axis)))
 
+
+
+def test_output_row_references_carry_the_exponent():
+    """5,000 rows spanning 2^-10 .. 2^14 N: a 13-bit row index leaves 3 exponent bits, so the
+    smallest rows are stored at the lowest exponent the bits reach, within half its unit."""
+    rng = np.random.default_rng(2)
+    raw = [rng.uniform(-1.0, 1.0, 5) * 2.0 ** rng.uniform(-10, 14) + 1.0 for _ in range(5000)]
+    raw += [np.zeros(5), raw[7].copy()]  # a zero row; a repeated row is stored once
+    rows = packed._OutputRows(raw)
+    assert rows.bits == 13 and rows.exp_max - rows.exp_min == 7
+    assert len(rows.q) <= 5001 and rows.refs[-1] == rows.refs[7]  # rows equal as stored: one
+    k, j = rows.refs & ((1 << rows.bits) - 1), rows.refs >> rows.bits
+    assert np.all(rows.refs < 1 << 16) and np.all(j <= rows.exp_max - rows.exp_min)
+    for c, kk, jj in zip(raw, k, j, strict=True):
+        e = rows.exp_min + int(jj)
+        value = np.ldexp(rows.q[kk].astype(float), e)
+        if np.sum(np.abs(c)) < packed.ZERO_N:
+            assert not value.any()
+        else:
+            assert np.max(np.abs(value - c)) <= 2.0 ** (e - 1)
+            assert e > rows.exp_min or np.max(np.abs(c)) < 2.0 ** (e + 15)
+    with pytest.raises(ValueError, match="16-bit reference"):
+        packed._OutputRows(list(rng.uniform(1000.0, 2000.0, (40_000, 5))))

@@ -3,13 +3,13 @@
  * Regenerate: brakehil codegen  (or: python -m ecu.codegen)
  * Law artifact config_hash: synthetic
  *   entry grid 4 cells (2 x 1 x 2 x 1), k-d nodes 3, partitions 3, regions 6, faces 3 distinct
- *   (7 row references), affine laws 6 distinct (20 distinct output rows)
+ *   (7 row references), affine laws 6 distinct (18 distinct output rows)
  *   layer 2: search tree in 0 partitions (0 nodes, 0 leaves), sequential in 3
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 1 (after the entry grid)
  *   half-planes evaluated  <= 5 (<= 2 per region, <= 3 regions)
  *   arithmetic ops         <= 112
- * Table bytes as stored (16-bit faces and laws): 772
+ * Table bytes as stored (16-bit faces and laws): 732
  */
 #include "enmpc_law_data.h"
 
@@ -72,13 +72,13 @@ const uint8_t enmpc_row_ref[ENMPC_N_ROW_REFS] = {
     1u, 0u, 2u, 3u, 4u, 3u, 5u
 };
 
-const uint8_t enmpc_region_urow[ENMPC_N_REGIONS][ENMPC_N_OUTPUTS] = {
+const uint16_t enmpc_region_urow[ENMPC_N_REGIONS][ENMPC_N_OUTPUTS] = {
     {0u, 0u, 0u, 0u},
-    {1u, 2u, 3u, 4u},
-    {5u, 6u, 7u, 8u},
-    {9u, 10u, 3u, 11u},
-    {12u, 13u, 14u, 15u},
-    {16u, 17u, 18u, 19u}
+    {225u, 258u, 195u, 260u},
+    {37u, 69u, 5u, 38u},
+    {231u, 264u, 195u, 265u},
+    {266u, 267u, 204u, 269u},
+    {302u, 303u, 240u, 305u}
 };
 
 const int16_t enmpc_face[ENMPC_N_FACES][ENMPC_N_PARAMS + 1u] = {
@@ -94,8 +94,6 @@ const int16_t enmpc_urow[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u] = {
     {-12800, 2560, 0, 1120, -22400},
     {-9600, -2560, -200, 0, -22200},
     {0, 0, 0, 0, -20480},
-    {0, 0, 0, 0, -20480},
-    {0, 0, 0, 0, -20480},
     {0, 0, 0, 0, -30720},
     {-12800, 3200, -800, 1120, -29600},
     {-12800, 0, -800, 0, -31200},
@@ -110,16 +108,10 @@ const int16_t enmpc_urow[ENMPC_N_UROWS][ENMPC_N_PARAMS + 1u] = {
     {-12000, -2880, -480, 0, -27520}
 };
 
-const int8_t enmpc_urow_exp[ENMPC_N_UROWS] = {
-    0, -5, -4, -6, -4, -11, -10, -12, -11, -5, -4, -4,
-    -4, -4, -6, -4, -3, -3, -5, -3
-};
-
 const double enmpc_urow_pow2[ENMPC_N_UROW_EXPS] = {
     0.000244140625, 0.00048828125, 0.0009765625, 0.001953125,
     0.00390625, 0.0078125, 0.015625, 0.03125,
-    0.0625, 0.125, 0.25, 0.5,
-    1.0
+    0.0625, 0.125
 };
 
 const int8_t enmpc_part_tree_root[ENMPC_N_PARTITIONS] = {
@@ -142,7 +134,7 @@ const uint8_t enmpc_leaf_start[ENMPC_N_LEAVES + 1u] = {
     0u
 };
 
-const uint8_t enmpc_leaf_cand[ENMPC_N_LEAF_CANDS] = {
+const uint8_t enmpc_leaf_step[ENMPC_N_LEAF_CANDS] = {
     0u
 };
 
@@ -191,14 +183,13 @@ const uint32_t enmpc_table_bytes = (uint32_t)(
     sizeof(enmpc_region_urow) +
     sizeof(enmpc_face) +
     sizeof(enmpc_urow) +
-    sizeof(enmpc_urow_exp) +
     sizeof(enmpc_urow_pow2) +
     sizeof(enmpc_part_tree_root) +
     sizeof(enmpc_tree_face) +
     sizeof(enmpc_tree_lo) +
     sizeof(enmpc_tree_hi) +
     sizeof(enmpc_leaf_start) +
-    sizeof(enmpc_leaf_cand) +
+    sizeof(enmpc_leaf_step) +
     sizeof(enmpc_box_lo) +
     sizeof(enmpc_box_hi) +
     sizeof(enmpc_half_lo) +
