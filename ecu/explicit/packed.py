@@ -83,10 +83,10 @@ DEFAULT_SEARCH = "tree"
 # With search="tree": the layer 2 work aimed at, in evaluated half-planes (tree tests included). A
 # partition whose sequential search has more rows gets a tree, split until every leaf's tests
 # plus its candidates' rows are within it (or no face divides a leaf any further).
-TREE_ROWS = 250
+TREE_ROWS = 175
 # A split is chosen to minimise the larger side's rows plus this share of both sides' rows: the
 # regions a face cuts are listed on both sides; on the committed law 0.5 lists a quarter fewer
-# leaf candidates than a purely balanced split (0) at the default budget (8,348 vs 11,325).
+# leaf candidates than a purely balanced split (0) at a budget of 250 rows (8,348 vs 11,325).
 TREE_SHARE_WEIGHT = 0.5
 TREE_DEPTH_LIMIT = 24  # a search tree is never deeper (a fixed loop bound in the C)
 # A region goes to each side of a search-tree plane it extends beyond by more than this (units

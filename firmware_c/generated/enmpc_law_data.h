@@ -4,12 +4,12 @@
  * Law artifact config_hash: ca6b73a573ed2664
  *   entry grid 1008 cells (6 x 8 x 3 x 7), k-d nodes 149, partitions 127, regions 3624, faces 9444 distinct
  *   (19947 row references), affine laws 3108 distinct (5665 distinct output rows)
- *   layer 2: search tree in 19 partitions (354 nodes, 373 leaves), sequential in 108
+ *   layer 2: search tree in 26 partitions (1040 nodes, 1066 leaves), sequential in 101
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 5 (after the entry grid)
- *   half-planes evaluated  <= 250 (<= 49 per region, <= 277 regions)
- *   arithmetic ops         <= 2835
- * Table bytes as stored (16-bit faces and laws): 246602
+ *   half-planes evaluated  <= 175 (<= 49 per region, <= 277 regions)
+ *   arithmetic ops         <= 2010
+ * Table bytes as stored (16-bit faces and laws): 260467
  */
 #ifndef ENMPC_LAW_DATA_H
 #define ENMPC_LAW_DATA_H
@@ -32,10 +32,10 @@
 #define ENMPC_N_LAWS (3108u)
 #define ENMPC_N_UROWS (5665u)
 #define ENMPC_DEPTH_MAX (5u)
-#define ENMPC_ROWS_WORST (250u)
+#define ENMPC_ROWS_WORST (175u)
 #define ENMPC_ROWS_PER_REGION_MAX (49u)
 #define ENMPC_REGIONS_PER_PARTITION_MAX (277u)
-#define ENMPC_FLOPS_WORST (2835u)
+#define ENMPC_FLOPS_WORST (2010u)
 #define ENMPC_SYM_AXIS (0)
 #define ENMPC_SYM_NEGATE_MASK (0x0Bu)
 #define ENMPC_U_TOL_N (72.0)
@@ -46,11 +46,11 @@
 #define ENMPC_UROW_BITS (13u)
 #define ENMPC_UROW_EXP_MIN (-7)
 #define ENMPC_N_UROW_EXPS (8u)
-#define ENMPC_N_TREE_NODES (354u)
-#define ENMPC_N_LEAVES (373u)
-#define ENMPC_N_LEAF_CANDS (8348u)
-#define ENMPC_SEARCH_DEPTH_MAX (17u)
-#define ENMPC_LEAF_CANDS_MAX (47u)
+#define ENMPC_N_TREE_NODES (1040u)
+#define ENMPC_N_LEAVES (1066u)
+#define ENMPC_N_LEAF_CANDS (16711u)
+#define ENMPC_SEARCH_DEPTH_MAX (24u)
+#define ENMPC_LEAF_CANDS_MAX (35u)
 
 /* Controller constants (from the artifact's "controller" block, SI). */
 #define ENMPC_CTRL_M_KG (1962.0)
