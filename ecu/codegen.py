@@ -396,6 +396,7 @@ def generate(
         ("FACE_B_Q", f"{packed.FACE_B_Q}"),
         ("FACE_TOL_Q", f"{packed.FACE_TOL_Q}"),
         ("UROW_BITS", f"{pk.urow_bits}u"),
+        ("UROW_INDEX_MASK", f"{(1 << pk.urow_bits) - 1}u"),
         ("UROW_EXP_MIN", f"{pk.urow_exp_min}"),
         ("N_UROW_EXPS", f"{len(pk.urow_pow2)}u"),
         ("N_TREE_NODES", f"{len(pk.tree_face)}u"),

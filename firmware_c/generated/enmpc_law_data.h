@@ -44,6 +44,7 @@
 #define ENMPC_FACE_B_Q (-262144)
 #define ENMPC_FACE_TOL_Q (524288)
 #define ENMPC_UROW_BITS (13u)
+#define ENMPC_UROW_INDEX_MASK (8191u)
 #define ENMPC_UROW_EXP_MIN (-7)
 #define ENMPC_N_UROW_EXPS (8u)
 #define ENMPC_N_TREE_NODES (1040u)

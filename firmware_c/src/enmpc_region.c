@@ -228,7 +228,7 @@ void enmpc_affine_eval(uint32_t region, const double xi[ENMPC_N_PARAMS], double 
 
     for (i = 0u; i < ENMPC_N_OUTPUTS; i++) {
         const uint32_t ref = (region < ENMPC_N_REGIONS) ? (uint32_t)enmpc_region_urow[region][i] : UINT32_MAX;
-        const uint32_t k = ref & ((1u << ENMPC_UROW_BITS) - 1u);
+        const uint32_t k = ref & ENMPC_UROW_INDEX_MASK;
         const uint32_t e = ref >> ENMPC_UROW_BITS;
         if ((k < ENMPC_N_UROWS) && (e < ENMPC_N_UROW_EXPS)) {
             const int16_t *q_p = enmpc_urow[k];

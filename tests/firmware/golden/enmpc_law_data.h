@@ -44,6 +44,7 @@
 #define ENMPC_FACE_B_Q (-262144)
 #define ENMPC_FACE_TOL_Q (524288)
 #define ENMPC_UROW_BITS (5u)
+#define ENMPC_UROW_INDEX_MASK (31u)
 #define ENMPC_UROW_EXP_MIN (-12)
 #define ENMPC_N_UROW_EXPS (10u)
 #define ENMPC_N_TREE_NODES (1u)
