@@ -2,19 +2,21 @@
  * @file enmpc_bench.c
  * @brief Native timing of enmpc_law_evaluate() over a set of parameter points.
  *
- * Usage: enmpc_bench POINTS_FILE [PASSES]
- *        enmpc_bench --random N SEED [PASSES]
+ * Usage: enmpc_bench POINTS_FILE [PASSES [GAP_MS]]
+ *        enmpc_bench --random N SEED [PASSES [GAP_MS]]
  *
  * POINTS_FILE holds one point per line, four numbers (x_p = e, alpha_R, v, delta).
  * --random draws N points uniformly from the full box widened by 10 % per side
  * (so some are clamped) with a fixed-seed generator.
  *
- * The points are timed in chunks of BENCH_CHUNK: each pass visits every point of
- * the chunk once, in order, and times that single call with CLOCK_MONOTONIC; the
- * cost of an empty timer pair (its minimum) is subtracted. A point's time is its
- * minimum over the passes (removes preemption by other processes; the branch
- * history still differs from call to call because the other points run in
- * between). A chunk's points and results take less than a core's L2 cache, so
+ * Each pass visits every point once, in order, chunk by chunk (BENCH_CHUNK points),
+ * and times that single call with CLOCK_MONOTONIC; the cost of an empty timer pair
+ * (its minimum) is subtracted, after one untimed visit of the chunk (the caches then
+ * hold what the chunk's calls read). The passes are GAP_MS apart (default 0). A point's
+ * time is its minimum over the passes: that removes preemption by other processes
+ * and, with the passes spread over seconds, the bursts in which other guests of a
+ * shared host slow every call for a while (the branch history still differs from
+ * call to call because the other points run in between). A chunk's points and results take less than a core's L2 cache, so
  * the bench's own arrays do not push the tables out of it between two calls (on
  * a long point list they would, and every figure would carry misses the
  * evaluator does not cause): the figures are those of a controller whose tables
@@ -47,6 +49,7 @@
 
 #define BENCH_N_MAX (1000000u)
 #define BENCH_PASSES_MAX (100u)
+#define BENCH_GAP_MS_MAX (10000u)
 #define BENCH_CHUNK (8192u)              /* 8192 points: 256 KiB of x, 96 KiB of results */
 #define BENCH_COLD_N (128u)
 #define BENCH_EVICT_BYTES (16u << 20u) /* beyond the L2 of current cores */
@@ -126,6 +129,8 @@ int main(int argc, char **argv)
     enmpc_eval_t res;
     uint32_t n;
     uint32_t passes = 5u;
+    uint32_t gap_ms = 0u;
+    int opt;
     uint32_t i;
     uint32_t pass;
     uint32_t chunk;
@@ -150,24 +155,27 @@ int main(int argc, char **argv)
     if ((argc >= 4) && (strcmp(argv[1], "--random") == 0)) {
         const unsigned long req = strtoul(argv[2], NULL, 10);
         n = bench_random((req > BENCH_N_MAX) ? BENCH_N_MAX : (uint32_t)req, strtoull(argv[3], NULL, 10));
-        if (argc >= 5) {
-            passes = (uint32_t)strtoul(argv[4], NULL, 10);
-        } else {
-            /* default */
-        }
+        opt = 4;
     } else if (argc >= 2) {
         n = bench_read(argv[1]);
-        if (argc >= 3) {
-            passes = (uint32_t)strtoul(argv[2], NULL, 10);
-        } else {
-            /* default */
-        }
+        opt = 2;
     } else {
-        (void)fprintf(stderr, "usage: enmpc_bench POINTS_FILE [PASSES] | --random N SEED [PASSES]\n");
+        (void)fprintf(stderr, "usage: enmpc_bench POINTS_FILE [PASSES [GAP_MS]] | --random N SEED [PASSES [GAP_MS]]\n");
         return 2;
     }
-    if ((n == 0u) || (passes == 0u) || (passes > BENCH_PASSES_MAX)) {
-        (void)fprintf(stderr, "enmpc_bench: need >= 1 point and 1..%u passes\n", BENCH_PASSES_MAX);
+    if (argc > opt) {
+        passes = (uint32_t)strtoul(argv[opt], NULL, 10);
+    } else {
+        /* default */
+    }
+    if (argc > (opt + 1)) {
+        gap_ms = (uint32_t)strtoul(argv[opt + 1], NULL, 10);
+    } else {
+        /* default */
+    }
+    if ((n == 0u) || (passes == 0u) || (passes > BENCH_PASSES_MAX) || (gap_ms > BENCH_GAP_MS_MAX)) {
+        (void)fprintf(stderr, "enmpc_bench: need >= 1 point, 1..%u passes, a gap of 0..%u ms\n", BENCH_PASSES_MAX,
+                      BENCH_GAP_MS_MAX);
         return 2;
     } else {
         /* arguments fine */
@@ -181,9 +189,22 @@ int main(int argc, char **argv)
     for (i = 0u; i < n; i++) {
         bench_t[i] = 1.0e30;
     }
-    for (chunk = 0u; chunk < n; chunk += BENCH_CHUNK) {
-        const uint32_t end = ((n - chunk) > BENCH_CHUNK) ? (chunk + BENCH_CHUNK) : n;
-        for (pass = 0u; pass < passes; pass++) {
+    for (pass = 0u; pass < passes; pass++) {
+        if (pass > 0u) {
+            /* spin, not sleep: a sleeping core comes back slower (clock, caches, predictors) */
+            const double until = bench_now_ns() + ((double)gap_ms * 1.0e6);
+            while (bench_now_ns() < until) {
+                /* wait */
+            }
+        } else {
+            /* the first pass starts at once */
+        }
+        for (chunk = 0u; chunk < n; chunk += BENCH_CHUNK) {
+            const uint32_t end = ((n - chunk) > BENCH_CHUNK) ? (chunk + BENCH_CHUNK) : n;
+            for (i = chunk; i < end; i++) { /* untimed: the chunk's tables and points into the caches */
+                (void)enmpc_law_evaluate(bench_x[i], u_prev, &res);
+                sink += res.u[3];
+            }
             for (i = chunk; i < end; i++) {
                 const double a = bench_now_ns();
                 (void)enmpc_law_evaluate(bench_x[i], u_prev, &res);
@@ -248,11 +269,11 @@ int main(int argc, char **argv)
     }
     slope = (slope > 0.0) ? slope : 0.0;
     qsort(bench_sorted, n, sizeof(bench_sorted[0]), bench_cmp);
-    (void)printf("{\"n\": %u, \"passes\": %u, \"timer_overhead_ns\": %.2f, \"p50_ns\": %.2f, \"p99_ns\": %.2f, "
+    (void)printf("{\"n\": %u, \"passes\": %u, \"gap_ms\": %u, \"timer_overhead_ns\": %.2f, \"p50_ns\": %.2f, \"p99_ns\": %.2f, "
                  "\"max_ns\": %.2f, \"mean_ns\": %.2f, \"loop_ns\": %.2f, \"ops_min\": %u, \"ops_max\": %u, "
                  "\"ops_at_max\": %u, \"index_at_max\": %u, \"ops_worst\": %u, \"ns_per_op\": %.3f, \"worst_bound_ns\": %.2f, "
                  "\"cold_n\": %u, \"cold_p50_ns\": %.2f, \"cold_p90_ns\": %.2f, \"law_hash\": \"%s\", \"sink\": %.1f}\n",
-                 n, passes, overhead, bench_sorted[n / 2u], bench_sorted[(uint32_t)(0.99 * (double)(n - 1u))],
+                 n, passes, gap_ms, overhead, bench_sorted[n / 2u], bench_sorted[(uint32_t)(0.99 * (double)(n - 1u))],
                  bench_sorted[n - 1u], sum / (double)n, loop_ns, ops_min, ops_max, ops_at_max, index_at_max, ops_worst, slope,
                  t_max + ((ops_worst > ops_at_max) ? ((double)(ops_worst - ops_at_max) * slope) : 0.0),
                  cold_n, bench_cold[cold_n / 2u], bench_cold[(uint32_t)(0.9 * (double)(cold_n - 1u))], enmpc_law_hash(), sink);

@@ -7,9 +7,12 @@ whole box (widened by 10 % per side, so the clamping path is timed too) for the 
 
 - ``explicit_eval_ns_p50/p99/max``: ``enmpc_law_evaluate`` timed call by call in the native bench
   program (``firmware_c/build/enmpc_bench``, -O2, the library's own sources), each point's time
-  the minimum over 5 passes of its chunk of 8,192 points, timer cost subtracted: the tables stay
-  in the L2 cache as in a control loop (on the whole 100,000-point list in one pass the bench's
-  own arrays would evict them, and the slowest points would time the bench's misses).
+  the minimum over 7 passes spread over 6 s (a pass every second; the core spins in between),
+  timer cost subtracted. A pass times the points chunk by chunk (8,192 points, each chunk
+  visited once untimed first), so the tables stay in the L2 cache as in a control loop (on the
+  whole 100,000-point list in one sweep the bench's own arrays would evict them, and the slowest
+  points would time the bench's misses). Spreading the passes filters both preemption and the
+  bursts, seconds long, in which other guests of a shared host slow every call by up to 1.8x.
 - ``explicit_eval_ns_cold_p50/p90``: single calls on the first 128 points of the same sample,
   each after 16 MiB were written to push the tables out of the caches (the first call after the
   ECU process slept); not repeated, so preemption is not filtered out.
@@ -70,11 +73,15 @@ def _make(target: str, build_dir: Path | None = None, gen_dir: Path | None = Non
     return proc.stdout
 
 
+NATIVE_PASSES = 7
+NATIVE_GAP_MS = 1000  # between two passes
+
+
 def _native(points: np.ndarray, workdir: Path, build_dir: Path = FIRMWARE_DIR / "build") -> dict[str, float]:
     path = workdir / "points.txt"
     np.savetxt(path, points, fmt="%.17g")
     proc = subprocess.run(
-        [str(build_dir / "enmpc_bench"), str(path), "5"],
+        [str(build_dir / "enmpc_bench"), str(path), str(NATIVE_PASSES), str(NATIVE_GAP_MS)],
         capture_output=True,
         text=True,
         check=True,

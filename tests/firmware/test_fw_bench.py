@@ -17,7 +17,7 @@ def test_bench_times_every_point_and_reports_consistent_figures(tmp_path):
     )
     n = 20_000  # more than two chunks of 8,192
     out = subprocess.run(
-        [str(tmp_path / "enmpc_bench"), "--random", str(n), "7", "2"],
+        [str(tmp_path / "enmpc_bench"), "--random", str(n), "7", "2", "50"],  # 2 passes 50 ms apart
         check=True,
         capture_output=True,
         text=True,
@@ -28,7 +28,7 @@ def test_bench_times_every_point_and_reports_consistent_figures(tmp_path):
     depth = int(re.search(r"#define ENMPC_DEPTH_MAX \((\d+)u\)", header).group(1))
     rows = int(re.search(r"#define ENMPC_ROWS_WORST \((\d+)u\)", header).group(1))
 
-    assert (r["n"], r["passes"], r["law_hash"]) == (n, 2, law_hash)
+    assert (r["n"], r["passes"], r["gap_ms"], r["law_hash"]) == (n, 2, 50, law_hash)
     # a point left untimed would keep its 1e30 start value
     assert 0.0 <= r["p50_ns"] <= r["p99_ns"] <= r["max_ns"] < 1e6
     assert r["mean_ns"] <= r["max_ns"]
@@ -36,3 +36,7 @@ def test_bench_times_every_point_and_reports_consistent_figures(tmp_path):
     assert 0 <= r["index_at_max"] < n
     assert r["worst_bound_ns"] >= r["max_ns"]
     assert r["cold_n"] == 128 and 0.0 <= r["cold_p50_ns"] <= r["cold_p90_ns"] < 1e9
+    bad = subprocess.run(
+        [str(tmp_path / "enmpc_bench"), "--random", "10", "7", "2", "20000"], capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and "gap of 0..10000 ms" in bad.stderr
