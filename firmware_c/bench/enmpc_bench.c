@@ -12,19 +12,19 @@
  * Each pass visits every point once, in order, chunk by chunk (BENCH_CHUNK points),
  * and times that single call with CLOCK_MONOTONIC; the cost of an empty timer pair
  * (its minimum) is subtracted, after one untimed visit of the chunk (the caches then
- * hold what the chunk's calls read). The passes are GAP_MS apart (default 0). A point's
- * time is its minimum over the passes: that removes preemption by other processes
- * and, with the passes spread over seconds, the bursts in which other guests of a
- * shared host slow every call for a while (the branch history still differs from
- * call to call because the other points run in between). A chunk's points and results take less than a core's L2 cache, so
- * the bench's own arrays do not push the tables out of it between two calls (on
- * a long point list they would, and every figure would carry misses the
- * evaluator does not cause): the figures are those of a controller whose tables
- * stay cached, as in a loop. The cold case is measured apart: for the first
- * BENCH_COLD_N points, BENCH_EVICT_BYTES of memory is written before the call,
+ * hold what the chunk's calls read). The passes are GAP_MS apart (default 0). A
+ * point's time is its minimum over the passes: that removes preemption by other
+ * processes and, with the passes spread over seconds, the bursts in which other guests
+ * of a shared host slow every call for a while (the branch history still differs from
+ * call to call because the other points run in between). A chunk's points and results
+ * take less than a core's L2 cache, so the bench's own arrays do not push the tables
+ * out of it between two calls (on a long point list they would, and every figure would
+ * carry misses the evaluator does not cause): the figures are those of a controller
+ * whose tables stay cached, as in a loop. The cold case is measured apart: for the
+ * first BENCH_COLD_N points, BENCH_EVICT_BYTES of memory is written before the call,
  * so the tables come from beyond the cache the buffer displaced.
  * Prints one JSON object:
- *   n, passes, timer_overhead_ns, p50_ns, p99_ns, max_ns, mean_ns, loop_ns
+ *   n, passes, gap_ms, timer_overhead_ns, p50_ns, p99_ns, max_ns, mean_ns, loop_ns
  *   (tight loop over all points, per call), ops_at_max, index_at_max (the slowest
  *   point's line, from 0), ops_worst,
  *   ns_per_op, worst_bound_ns, cold_n, cold_p50_ns, cold_p90_ns (single calls, so
