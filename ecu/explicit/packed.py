@@ -547,9 +547,9 @@ class _OutputRows:
         index: dict[tuple[int, ...], int] = {}
         rows: list[tuple[int, ...]] = []
         refs = []
-        for c, e in zip(raw, nominal, strict=True):
-            e = self.exp_min if e is None else max(e, self.exp_min)
-            key = self._key(c, e)
+        for c, e0 in zip(raw, nominal, strict=True):
+            e = self.exp_min if e0 is None else max(e0, self.exp_min)
+            key = self._key(c, None if e0 is None else e)
             if key not in index:
                 index[key] = len(rows)
                 rows.append(key)
@@ -567,8 +567,8 @@ class _OutputRows:
 
     @staticmethod
     def _key(c: np.ndarray, e: int | None) -> tuple[int, ...]:
-        """The int16 mantissas of row ``c`` at exponent ``e`` (all zero for a zero row)."""
-        if e is None or np.sum(np.abs(c)) < ZERO_N:
+        """The int16 mantissas of row ``c`` at exponent ``e`` (None, a zero row: all zero)."""
+        if e is None:
             return (0,) * (NP + 1)
         return tuple(int(v) for v in np.rint(np.ldexp(c, -e)))
 
