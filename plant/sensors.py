@@ -24,6 +24,12 @@ sends what the car's sensors make of it, once per sensor frame:
 Deterministic: one generator per run, seeded with ``seed``; the same configuration,
 seed and manoeuvre give the same frames, whatever the run's index. ``enabled: false`` passes the
 true values through (the node's frames are then the perfect sensors').
+
+A :class:`SensorFault` (:meth:`SensorSet.inject`, the fault campaign's sensor classes) alters
+what one sensor reports from its onset for its duration, after the sensor model: the frames
+then carry the faulty value with intact E2E and authentication, as from a faulty sensor. Its
+random values (a noise burst) come from a generator seeded with the fault's own seed, so the
+healthy sensor errors of a faulty run equal the fault-free run's frame by frame.
 """
 
 from __future__ import annotations
@@ -168,6 +174,57 @@ class WheelSpeedSensor:
         return sorted(times)
 
 
+SENSOR_FAULT_KINDS = (
+    "stuck",  # the value reported at the onset, held
+    "offset",  # + value (deg/s, deg)
+    "drift",  # + value x time since the onset (deg/s per s)
+    "gain",  # x value
+    "noise",  # + white noise of value rms (deg/s, deg) per frame
+    "dropout",  # wheel speed of ``wheel`` reported as 0 (a sensor or its wiring lost)
+)
+# the faultable signals: Measurement field, and the factor from the fault's unit to SI
+SENSOR_FAULT_SIGNALS = {
+    "yaw_rate": ("yaw_rate_radps", DEG),
+    "swa": ("swa_rad", DEG),
+    "wheel_speed": ("", 1.0),
+}
+WHEEL_NAMES = ("FL", "FR", "RL", "RR")
+
+
+@dataclass(frozen=True)
+class SensorFault:
+    """One sensor's fault: ``kind`` on ``signal`` from ``start_s`` for ``duration_s`` (run time);
+    ``value`` in the signal's unit (deg/s or deg; drift deg/s per s; gain a factor); ``wheel``
+    for a wheel-speed dropout (FL, FR, RL, RR)."""
+
+    kind: str
+    signal: str
+    start_s: float
+    duration_s: float
+    value: float = 0.0
+    wheel: str = "FL"
+    seed: int = 1
+
+    def __post_init__(self) -> None:
+        if self.kind not in SENSOR_FAULT_KINDS:
+            raise ValueError(
+                f"sensor fault: unknown kind {self.kind!r} (one of {', '.join(SENSOR_FAULT_KINDS)})"
+            )
+        if self.signal not in SENSOR_FAULT_SIGNALS:
+            raise ValueError(
+                f"sensor fault: unknown signal {self.signal!r} (one of {', '.join(SENSOR_FAULT_SIGNALS)})"
+            )
+        if (self.kind == "dropout") != (self.signal == "wheel_speed"):
+            raise ValueError("sensor fault: dropout is the wheel-speed fault (and its only one)")
+        if self.wheel not in WHEEL_NAMES:
+            raise ValueError(f"sensor fault: wheel {self.wheel!r} (one of {', '.join(WHEEL_NAMES)})")
+        if not (self.duration_s > 0.0 and self.start_s >= 0.0 and math.isfinite(self.value)):
+            raise ValueError("sensor fault: duration > 0, start >= 0, a finite value")
+
+    def active(self, t_s: float) -> bool:
+        return self.start_s - 1e-9 <= t_s < self.start_s + self.duration_s - 1e-9
+
+
 class SensorSet:
     """The production sensor set: ``reset(run)`` at the start of a run, then ``measure(m)`` per frame."""
 
@@ -191,9 +248,47 @@ class SensorSet:
         self.rng = rng
         self.wheels = WheelSpeedSensor(self.config.wheel_speed, rng)
         self.inertial: list[tuple[float, float, float]] = []
+        fault = getattr(self, "fault", None)
+        self.inject(fault)
+
+    def inject(self, fault: SensorFault | None) -> None:
+        """Apply ``fault`` from the next run on (None: healthy sensors); its account starts afresh:
+        ``fault_onset_s`` (the first faulty frame's time) and ``fault_frames``."""
+        self.fault = fault
+        self.fault_onset_s: float | None = None
+        self.fault_frames = 0
+        self._fault_rng = np.random.default_rng(fault.seed if fault is not None else 0)
+        self._held: float | None = None
 
     def measure(self, m: Measurement) -> Measurement:
-        """What the sensors report at the true state ``m``."""
+        """What the sensors report at the true state ``m`` (with the injected fault, if active)."""
+        out = self._sense(m)
+        f = self.fault
+        if f is None or not f.active(m.t_s):
+            return out
+        if self.fault_onset_s is None:
+            self.fault_onset_s = m.t_s
+        self.fault_frames += 1
+        if f.signal == "wheel_speed":
+            i = WHEEL_NAMES.index(f.wheel)
+            w = out.wheel_speed_radps
+            return dataclasses.replace(out, wheel_speed_radps=(*w[:i], 0.0, *w[i + 1 :]))  # type: ignore[arg-type]
+        name, si = SENSOR_FAULT_SIGNALS[f.signal]
+        x = float(getattr(out, name))
+        if f.kind == "stuck":
+            self._held = x if self._held is None else self._held
+            x = self._held
+        elif f.kind == "offset":
+            x += f.value * si
+        elif f.kind == "drift":
+            x += f.value * si * (m.t_s - self.fault_onset_s)
+        elif f.kind == "gain":
+            x *= f.value
+        else:  # noise
+            x += f.value * si * float(self._fault_rng.standard_normal())
+        return dataclasses.replace(out, **{name: x})  # type: ignore[arg-type]  # a scalar field
+
+    def _sense(self, m: Measurement) -> Measurement:
         c = self.config
         if not c.enabled:
             return m

@@ -1,14 +1,21 @@
 """The fault campaign: every fault class injected into a closed-loop run, the reactions measured.
 
-:class:`FaultLoop` runs the plant and the ECU as OS processes (the harness's
-:class:`hil.harness.NodeSession`) on two bus segments joined by the
-:class:`hil.faults.injector.Gateway` (in a process of its own), and records both
-segments (:class:`hil.harness.Recording`: ``plant_side.log``, ``ecu_side.log``, candump
-``-L``). Each case is one run of a sine with dwell (hil/r13h.yaml ``campaign``: 5A of
-the SUV's A, faults injected while the ESC brakes, in the dwell), in lockstep where only the sequence matters
-(deterministic) and in realtime where the wall clock does (delay, flood, kill -9;
-nodes and gateway under SCHED_FIFO like the harness's realtime nodes). A
-fault-free baseline run per mode comes first.
+Each case is one run of a sine with dwell (hil/r13h.yaml ``campaign``: 5A of the SUV's A,
+faults injected while the ESC brakes, in the dwell); a fault-free baseline run per loop
+comes first. Two loops share the run flow and the evaluation (:class:`_CaseLoop`):
+
+- :class:`FaultLoop` runs the plant and the ECU as OS processes (the harness's
+  :class:`hil.harness.NodeSession`) on two udp bus segments joined by the
+  :class:`hil.faults.injector.Gateway` (in a process of its own), and records both
+  segments (:class:`hil.harness.Recording`: ``plant_side.log``, ``ecu_side.log``, candump
+  ``-L``): in lockstep where only the sequence matters (deterministic) and in realtime
+  where the wall clock does (delay, flood, kill -9; nodes and gateway under SCHED_FIFO
+  like the harness's realtime nodes).
+- :class:`InProcessFaultLoop`, the fast path (``bus`` "none"): the same plant node, ECU
+  node and gateway in this process on two in-memory segments (:mod:`hil.faults.inprocess`),
+  both recorded in memory; the lockstep frame sequence, so a case gives the udp lockstep's
+  request stream and figures. The sensor faults (kind ``sensor``: injected in the plant's
+  sensor model, :class:`plant.sensors.SensorFault`) run here only.
 
 Per case (:class:`CaseResult`), all from the recordings and the nodes' reports:
 
@@ -44,6 +51,7 @@ import itertools
 import json
 import math
 import os
+import resource
 import threading
 import time
 from collections.abc import Callable
@@ -64,25 +72,35 @@ from dbc.contract import (
     MODE_STANDBY,
     REQUEST,
     RUN_MARKER,
+    RUN_MODE_LOCKSTEP,
     RX_DIAG,
     RX_FAULTS,
     SESSION,
     STATUS,
+    PeriodMismatch,
     auth_message,
     request_pressures,
 )
+from dbc.secoc import TEST_KEY_PATH, KeyFileError, SecOC, load_key, session_signals
+from ecu.node import EcuNode
 from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
-from hil import settings
+from hil import controllers, settings
 from hil.closedloop import steering_samples
 from hil.faults.attacks import AttackResult
-from hil.faults.injector import Fault, GatewayProcess, InjectionLog, flood, frame_bits
-from hil.harness import REALTIME_PRIORITY, HarnessError, NodeSession, Recording, RunPlan
+from hil.faults.injector import SENSOR_KINDS, Fault, Gateway, GatewayProcess, InjectionLog, flood, frame_bits
+from hil.faults.inprocess import RunClock, Segment, StampedTap
+from hil.harness import REALTIME_PRIORITY, HarnessError, MemoryRecorder, NodeSession, Recording, RunPlan
 from hil.r13h import SwdProfile
 from hil.testconfig import DEFAULT_PATH as TEST_CONFIG
 from hil.testconfig import TestSettings
 from plant.node import DEFAULT_PATH as PLANT_NODE_CONFIG
-from plant.node import PlantNodeConfig
+from plant.node import PlantNode, PlantNodeConfig
+from plant.node import save_trace as save_plant_trace
+from plant.params import DEFAULT_PATH as PLANT_CONFIG
+from plant.params import PlantParams
+from plant.sensors import SensorFault
+from plant.vehicle import Plant
 
 BITRATE_BPS = 500_000  # nominal bitrate of the brakehil bus (a chassis CAN at 500 kbit/s)
 TEST = settings.load(TestSettings, TEST_CONFIG)  # the campaign's manoeuvre: sections swd and campaign
@@ -157,8 +175,59 @@ CASES: tuple[Fault, ...] = (
     Fault("kill_ecu", "kill_ecu", R, "failsafe", T_ON, 0.1),
     Fault("kill_plant", "kill_plant", R, "degraded", T_ON, 0.1),
 )
+
+
+def _sensor(
+    name: str,
+    kind: str,
+    signal: str,
+    duration_s: float,
+    value: float = 0.0,
+    *,
+    start_s: float = T_ON,
+    wheel: str = "FL",
+    seed: int = 1,
+) -> Fault:
+    """A sensor fault of the campaign: in the plant's sensor model from ``start_s`` for ``duration_s``."""
+    fault = SensorFault(kind, signal, start_s, duration_s, value, wheel=wheel, seed=seed)
+    return Fault(name, "sensor", L, "degraded", start_s, duration_s, sensor=fault)
+
+
+# The sensor faults (plant.sensors.SensorFault): the frames carry them with intact E2E and SecOC,
+# the ECU's plausibility monitors must find them (ecu/SAFETY.md); in-process only (the sensor
+# model runs in the plant node of this process). Onset in the dwell, as the frame faults, but
+# the gain error's: from the steer's reversal (1.0 s), while the yaw rate is large and the model
+# references hold (at the limit in the dwell they pause, and once the car runs straight a gain
+# error changes nothing: ecu/SAFETY.md). Each window lasts until the detection has had its
+# chance (the offsets and the dropout are caught once the car has settled after the manoeuvre,
+# the drift once it has grown past the bands), and the run lasts SETTLE_S beyond it for the
+# recovery (longer where the ECU has learnt part of the yaw-rate offset, which it unlearns
+# after the fault has cleared).
+SETTLE_S = {"sensor_yaw_offset_5dps": 5.5, "sensor_yaw_drift_1dps_per_s": 3.0}
+SENSOR_CASES: tuple[Fault, ...] = (
+    _sensor("sensor_yaw_stuck", "stuck", "yaw_rate", 0.4),
+    _sensor("sensor_yaw_offset_5dps", "offset", "yaw_rate", 2.5, 5.0),
+    _sensor("sensor_yaw_drift_1dps_per_s", "drift", "yaw_rate", 6.0, 1.0),
+    _sensor("sensor_yaw_gain_1.5", "gain", "yaw_rate", 2.0, 1.5, start_s=1.0),
+    _sensor("sensor_yaw_noise_burst_5dps", "noise", "yaw_rate", 0.5, 5.0, seed=7),
+    _sensor("sensor_swa_offset_15deg", "offset", "swa", 2.0, 15.0),
+    _sensor("sensor_wheel_dropout_RL", "dropout", "wheel_speed", 2.0, wheel="RL"),
+)
+CASES = CASES + SENSOR_CASES
 QUICK = ("drop_burst", "crc", "counter_freeze", "unknown_id", "stale", "request_stop")
-RUN_S = {"lockstep": 3.2, "realtime": 3.2, "kill_ecu": 6.0}
+# run spans (s): per mode, or per sensor case: its window's end + its settling time where later
+RUN_S = {
+    "lockstep": 3.2,
+    "realtime": 3.2,
+    "kill_ecu": 6.0,
+    **{
+        c.name: round(c.end_s + SETTLE_S.get(c.name, 0.6), 6)
+        for c in SENSOR_CASES
+        if c.end_s + SETTLE_S.get(c.name, 0.6) > 3.2
+    },
+}
+# Cases that need the wall clock or OS processes: run over udp whatever the bus chosen.
+NEEDS_PROCESSES = "realtime mode: the wall clock and OS processes (delay, flood, kill -9)"
 
 
 # -- results -------------------------------------------------------------------------------
@@ -189,6 +258,7 @@ class CaseResult:
     # attacker: the gateway holds the bench key and signs what it forwards, hil.faults.injector);
     # the attack classes are hil.faults.attacks
     attack_frames_accepted: int | None = None
+    bus: str = "udp"  # where the case ran: udp (plant and ECU processes) or none (in-process)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -201,6 +271,8 @@ class CampaignResult:
     baselines: list[CaseResult]  # one fault-free run per mode, before the cases
     wall_s: float
     attacks: list[AttackResult] = field(default_factory=list)  # hil.faults.attacks (--attacks)
+    cpu_s: float = 0.0  # this process and its ended children (the node processes)
+    not_run: list[dict[str, str]] = field(default_factory=list)  # cases not run here, with the reason
 
     def summary(self) -> dict:
         c = self.cases
@@ -243,6 +315,9 @@ class CampaignResult:
                 for b in self.baselines
             ],
             "wall_s": self.wall_s,
+            "cpu_s": self.cpu_s,
+            "bus_by_case": {r.fault: r.bus for r in c},
+            "not_run": self.not_run,
             "attack_classes": len(self.attacks),
             "attack_frames_accepted": sum(a.attack_frames_accepted for a in self.attacks),
             "attacks_not_detected": [a.attack for a in self.attacks if not a.detected],
@@ -260,18 +335,93 @@ class CampaignResult:
         )
 
 
-# -- the loop ------------------------------------------------------------------------------
-class FaultLoop:
-    """Plant and ECU processes on two segments, the gateway between them, both segments recorded."""
+# -- the loops -----------------------------------------------------------------------------
+@dataclass
+class _Acted:
+    """What the campaign itself did at a case's onset (flood, kill -9; nothing for the others):
+    the fault, its onset and end on the run's axis."""
 
-    def __init__(self, controller: str, mode: str, work_dir: Path, *, a_deg: float = A_DEG) -> None:
+    fault: Fault | None
+    onset_s: float | None = None
+    end_s: float | None = None
+
+
+@dataclass
+class _Executed:
+    """One run as executed: both segments' frames, the nodes' reports, the injection's account."""
+
+    frames_p: list[can.Message]
+    frames_e: list[can.Message]
+    plant_report: dict | None
+    ecu_report: dict
+    log: InjectionLog
+    action: _Acted | _Action
+    wall0: float  # the run's epoch on the recordings' time axis
+    plant_trace: Path | None
+
+
+class _CaseLoop:
+    """The run flow of a case, whatever the transport: the sine with dwell of the case's span,
+    the run executed (:meth:`_execute`, the transport's part), its figures (:func:`evaluate`).
+
+    ``last_requests`` holds the pressures per tick of the last run and ``last_request_frames``
+    its ESC_BrakeRequest payloads on the ECU segment, in order (to compare runs)."""
+
+    bus = "udp"
+
+    def __init__(self, controller: str, mode: str, work_dir: Path, *, a_deg: float) -> None:
         self.controller, self.mode, self.a_deg = controller, mode, a_deg
         self.work_dir = Path(work_dir)
+        self.ecu_node = settings.load(NodeConfig, ECU_CONFIG)
+        self.plant_node = settings.load(PlantNodeConfig, PLANT_NODE_CONFIG)
+        self.codec = Codec()
+        self._runs = 0
+        self.last_requests: dict[int, tuple[float, ...]] = {}
+        self.last_request_frames: list[bytes] = []
+
+    def _execute(self, index: int, fault: Fault | None, swa: np.ndarray, duration_s: float) -> _Executed:
+        raise NotImplementedError
+
+    def run(self, fault: Fault | None, duration_s: float) -> CaseResult:
+        index = self._runs
+        self._runs += 1
+        swa = steering_samples(campaign_profile(duration_s, self.a_deg), self.plant_node.input_step_s)
+        x = self._execute(index, fault, swa, duration_s)
+        req_id = self.codec.message(REQUEST).frame_id
+        self.last_request_frames = [bytes(f.data) for f in x.frames_e if f.arbitration_id == req_id]
+        # the requests per tick, to compare a lockstep case with the fault-free run
+        self.last_requests = {
+            t.tick: t.p for t in _ecu_ticks(x.frames_e, self.codec, self.ecu_node.period_s, math.inf)
+        }
+        result = evaluate(
+            fault,
+            x,
+            mode=self.mode,
+            duration_s=duration_s,
+            codec=self.codec,
+            ecu_node=self.ecu_node,
+            plant_node=self.plant_node,
+        )
+        result.bus = self.bus
+        return result
+
+
+class FaultLoop(_CaseLoop):
+    """Plant and ECU processes on two segments, the gateway between them, both segments recorded."""
+
+    def __init__(
+        self,
+        controller: str,
+        mode: str,
+        work_dir: Path,
+        *,
+        a_deg: float = A_DEG,
+        key_file: Path = TEST_KEY_PATH,
+    ) -> None:
+        super().__init__(controller, mode, work_dir, a_deg=a_deg)
         base = os.getpid() * 2 + (0 if mode == "lockstep" else 1) * 4 + 7919
         self.plant_spec = resolve("udp", session_udp_channel(base))
         self.ecu_spec = resolve("udp", session_udp_channel(base + 2))
-        self.ecu_node = settings.load(NodeConfig, ECU_CONFIG)
-        self.plant_node = settings.load(PlantNodeConfig, PLANT_NODE_CONFIG)
         # realtime: the nodes and the gateway under SCHED_FIFO, as the harness runs its realtime nodes
         self.rt_priority = REALTIME_PRIORITY if mode == R else 0
         self.session = NodeSession(
@@ -283,10 +433,9 @@ class FaultLoop:
             rt_priority=self.rt_priority,
             input_step_s=self.plant_node.input_step_s,
             tick_period_s=self.ecu_node.period_s,
+            key_file=key_file,
         )
         self.codec = self.session.codec
-        self._runs = 0
-        self.last_requests: dict[int, tuple[float, ...]] = {}
 
     def start(self) -> FaultLoop:
         self.work_dir.mkdir(parents=True, exist_ok=True)
@@ -311,10 +460,7 @@ class FaultLoop:
         self.close()
 
     # -- one case -------------------------------------------------------------------------
-    def run(self, fault: Fault | None, duration_s: float) -> CaseResult:
-        index = self._runs
-        self._runs += 1
-        swa = steering_samples(campaign_profile(duration_s, self.a_deg), self.plant_node.input_step_s)
+    def _execute(self, index: int, fault: Fault | None, swa: np.ndarray, duration_s: float) -> _Executed:
         self.gateway.arm(fault)
         self.plant_side.memory.take()
         self.ecu_side.memory.take()
@@ -331,26 +477,19 @@ class FaultLoop:
         action.join()
         ecu_report = self.session.stop_ecu(plan)
         frames_p, frames_e = self._drain()
-        # the requests per tick, to compare a lockstep case with the fault-free run
-        self.last_requests = {
-            t.tick: t.p for t in _ecu_ticks(frames_e, self.codec, self.ecu_node.period_s, math.inf)
-        }
-        result = evaluate(
-            fault,
-            mode=self.mode,
-            frames_p=frames_p,
-            frames_e=frames_e,
-            plant_report=plant_report,
-            ecu_report=ecu_report,
-            log=self.gateway.log,
-            action=action,
-            wall0=plan.wall0,
-            duration_s=duration_s,
-            plant_trace=plan.plant_trace if plant_report is not None else None,
-            codec=self.codec,
-            ecu_node=self.ecu_node,
-            plant_node=self.plant_node,
+        return _Executed(
+            frames_p,
+            frames_e,
+            plant_report,
+            ecu_report,
+            self.gateway.log,
+            action,
+            plan.wall0,
+            plan.plant_trace if plant_report is not None else None,
         )
+
+    def run(self, fault: Fault | None, duration_s: float) -> CaseResult:
+        result = super().run(fault, duration_s)
         if fault is not None and fault.kind == "kill_plant":
             self.session.restart_plant()
             check = self.run(None, 1.0)
@@ -368,10 +507,105 @@ class FaultLoop:
         return self.plant_side.memory.take()[0], self.ecu_side.memory.take()[0]
 
 
+class InProcessFaultLoop(_CaseLoop):
+    """The fast path: the plant node and the ECU node in this process, the :class:`Gateway` between
+    them on two in-process segments (:mod:`hil.faults.inprocess`), both segments recorded.
+
+    The same nodes, frames, SecOC sessions (announced by HIL_Session after each START marker,
+    as the bench does) and gateway as :class:`FaultLoop` in lockstep, so a case gives the same
+    request stream and the same figures; only the faults of the frame sequence and of the
+    sensors run here (the wall clock and OS processes are the udp loop's)."""
+
+    bus = "none"
+
+    def __init__(
+        self, controller: str, work_dir: Path, *, a_deg: float = A_DEG, key_file: Path = TEST_KEY_PATH
+    ) -> None:
+        super().__init__(controller, L, work_dir, a_deg=a_deg)
+        try:
+            key = load_key(key_file)
+        except KeyFileError as exc:
+            raise HarnessError(f"--key-file: {exc}") from None
+        self.session_seed = os.urandom(4)  # this session's SecOC freshness seed, as the bench draws it
+        plant_seg, ecu_seg = Segment(), Segment()
+        self.clock = RunClock(self.codec)
+        self.plant_side, self.ecu_side = MemoryRecorder(), MemoryRecorder()
+        plant_seg.taps += [self.clock, StampedTap(self.clock, self.plant_side)]
+        ecu_seg.taps.append(StampedTap(self.clock, self.ecu_side))
+        params = settings.load(PlantParams, PLANT_CONFIG)
+        self.plant = PlantNode(Plant(params), self.plant_node, plant_seg.end(), secoc=SecOC(key))
+        try:
+            self.ecu = EcuNode(
+                controllers.make_controller(controller), self.ecu_node, ecu_seg.end(), secoc=SecOC(key)
+            )
+        except PeriodMismatch as exc:
+            raise HarnessError(f"in-process fault loop: {exc}") from None
+        self.gateway = Gateway(plant_seg.end(), ecu_seg.end(), key=key)
+        self.bench = plant_seg.end()  # the run markers and session announcements
+
+    def start(self) -> InProcessFaultLoop:
+        self.work_dir.mkdir(parents=True, exist_ok=True)
+        self.plant.start()
+        self.ecu.start()
+        self.ecu.tick_on_clock()
+        self.gateway.start()
+        return self
+
+    def close(self) -> None:
+        """Nothing to stop in-process."""
+
+    def __enter__(self) -> InProcessFaultLoop:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _marker(self, index: int, *, start: bool) -> None:
+        signals: dict[str, float] = {
+            "HIL_Run_Index": index % 65536,
+            "HIL_Run_State": int(start),
+            "HIL_Run_Mode": RUN_MODE_LOCKSTEP,
+        }
+        self.bench.send(self.codec.encode(RUN_MARKER, signals))
+        if start:
+            self.bench.send(self.codec.encode(SESSION, session_signals(index, self.session_seed)))
+
+    def _execute(self, index: int, fault: Fault | None, swa: np.ndarray, duration_s: float) -> _Executed:
+        self.gateway.arm(fault)
+        sensors = self.plant.sensors
+        sensors.inject(fault.sensor if fault is not None else None)
+        self.clock.reset()
+        self.plant_side.take()
+        self.ecu_side.take()
+        self._marker(index, start=True)
+        self.plant.session_seed = self.ecu.session_seed = self.session_seed
+        self.ecu.reset(index)
+        report, rows = self.plant.run_lockstep(index, swa, TEST.swd.speed_kph / 3.6)
+        ecu_report = json.loads(self.ecu.report(None).to_json())
+        self._marker(index, start=False)
+        trace = self.work_dir / f"run{index:03d}.plant.npz"
+        save_plant_trace(rows, trace)
+        report.trace = str(trace)
+        log = self.gateway.log_snapshot()
+        if fault is not None and fault.sensor is not None:  # the sensor model's own account
+            log.onset_s, log.affected = sensors.fault_onset_s, sensors.fault_frames
+        sensors.inject(None)
+        return _Executed(
+            self.plant_side.take()[0],
+            self.ecu_side.take()[0],
+            json.loads(report.to_json()),
+            ecu_report,
+            log,
+            _Acted(fault),
+            0.0,
+            trace,
+        )
+
+
 class _Action(threading.Thread):
     """What the campaign itself does at the onset: flood the ECU segment, or kill -9 a node."""
 
-    def __init__(self, loop: FaultLoop, fault: Fault | None, plan: RunPlan):
+    def __init__(self, loop: FaultLoop, fault: Fault | None, plan: RunPlan) -> None:
         super().__init__(daemon=True)
         self.loop, self.fault, self.plan = loop, fault, plan
         self.t0 = plan.t0
@@ -491,22 +725,18 @@ def _counts(frames: list[can.Message]) -> dict[int, int]:
 
 def evaluate(
     fault: Fault | None,
+    run: _Executed,
     *,
     mode: str,
-    frames_p: list[can.Message],
-    frames_e: list[can.Message],
-    plant_report: dict | None,
-    ecu_report: dict,
-    log: InjectionLog,
-    action: _Action,
-    wall0: float,
     duration_s: float,
-    plant_trace: Path | None,
     codec: Codec,
     ecu_node: NodeConfig,
     plant_node: PlantNodeConfig,
 ) -> CaseResult:
     """One case's figures from both recordings, the nodes' reports and the gateway's log."""
+    frames_p, frames_e = run.frames_p, run.frames_e
+    plant_report, ecu_report = run.plant_report, run.ecu_report
+    log, action, wall0, plant_trace = run.log, run.action, run.wall0, run.plant_trace
     sup, period = ecu_node.supervision, ecu_node.period_s
     ticks = _ecu_ticks(frames_e, codec, period, sup.p_max_bar)
     name = fault.name if fault else "none"
@@ -794,7 +1024,7 @@ def _lost_frames(
     ecu_report: dict,
     log: InjectionLog,
     codec: Codec,
-    action: _Action,
+    action: _Acted | _Action,
     wall0: float,
 ) -> tuple[int, int]:
     """(lost, unaccounted): per segment and identifier, sent minus recorded.
@@ -848,6 +1078,9 @@ def _deviation(reference: dict[int, tuple[float, ...]], run: dict[int, tuple[flo
 
 
 # -- the campaign --------------------------------------------------------------------------
+BUSES = ("none", "udp")  # in-process (the fast path) | plant and ECU processes over udp
+
+
 def run_campaign(
     *,
     controller: str,
@@ -855,18 +1088,28 @@ def run_campaign(
     quick: bool = False,
     only: tuple[str, ...] | None = None,
     a_deg: float = A_DEG,
+    bus: str = "none",
+    key_file: Path = TEST_KEY_PATH,
     progress: Callable[[str], object] | None = None,
 ) -> CampaignResult:
-    """Every case (``quick``: :data:`QUICK`), lockstep cases on one process pair, realtime on another.
+    """Every case (``quick``: :data:`QUICK`), a loop per mode, each with a fault-free run first.
 
-    Each lockstep case also gets ``max_request_deviation_bar``: how far its requests differ
-    from the fault-free run's, tick by tick (0 when the fault was fully absorbed). The
-    gateway and the flood are spawned processes: call this from a script under
-    ``if __name__ == "__main__":`` (as for any ``multiprocessing`` spawn).
+    ``bus`` "none": the lockstep and sensor cases in-process (:class:`InProcessFaultLoop`),
+    the realtime ones over udp all the same (:data:`NEEDS_PROCESSES`); "udp": every case over
+    udp (:class:`FaultLoop`), the sensor cases then not run (listed in ``not_run`` with the
+    reason, never counted as passed). Each lockstep case also gets
+    ``max_request_deviation_bar``: how far its requests differ from the fault-free run's,
+    tick by tick (0 when the fault was fully absorbed). The gateway and the flood are spawned
+    processes: call this from a script under ``if __name__ == "__main__":`` (as for any
+    ``multiprocessing`` spawn).
     """
+    if bus not in BUSES:
+        raise ValueError(f"bus {bus!r}: one of {', '.join(BUSES)}")
     names = only if only is not None else (QUICK if quick else tuple(c.name for c in CASES))
-    cases = [c for c in CASES if c.name in names]
-    t_start = time.monotonic()
+    chosen = [c for c in CASES if c.name in names]
+    not_run = [{"fault": c.name, "reason": NOT_RUN_OVER_UDP} for c in chosen if case_bus(c, bus) is None]
+    cases = [c for c in chosen if case_bus(c, bus) is not None]
+    t_start, cpu0 = time.monotonic(), _cpu_s()
     results: list[CaseResult] = []
     baselines: list[CaseResult] = []
     for mode in (L, R):
@@ -874,20 +1117,54 @@ def run_campaign(
         todo.sort(key=lambda c: c.kind == "kill_plant")  # the plant comes back, but last is cheapest
         if not todo:
             continue
-        with FaultLoop(controller, mode, Path(work_dir) / mode, a_deg=a_deg) as loop:
+        where = Path(work_dir) / mode
+        loop: FaultLoop | InProcessFaultLoop
+        if all(case_bus(c, bus) == "none" for c in todo):
+            loop = InProcessFaultLoop(controller, where, a_deg=a_deg, key_file=key_file)
+        else:
+            loop = FaultLoop(controller, mode, where, a_deg=a_deg, key_file=key_file)
+        with loop:
             if progress is not None:
-                progress(f"baseline ({mode})")
+                progress(f"baseline ({mode}, bus {loop.bus})")
             baselines.append(loop.run(None, RUN_S[mode]))  # no fault: no alarm, nothing unsafe or lost
             reference = loop.last_requests
             for case in todo:
                 if progress is not None:
                     progress(case.name)
-                duration = RUN_S.get(case.kind, RUN_S[mode])
+                duration = RUN_S.get(case.name, RUN_S.get(case.kind, RUN_S[mode]))
                 results.append(loop.run(case, duration))
+                if loop.bus != bus:  # the fast path was chosen, and this case cannot take it
+                    results[-1].extra["why_udp"] = NEEDS_PROCESSES
                 if mode == L:  # deterministic: any difference from the fault-free run is the fault's
                     results[-1].extra["max_request_deviation_bar"] = _deviation(reference, loop.last_requests)
     order = {c.name: i for i, c in enumerate(CASES)}
     results.sort(key=lambda r: order[r.fault])
     return CampaignResult(
-        controller=controller, cases=results, baselines=baselines, wall_s=time.monotonic() - t_start
+        controller=controller,
+        cases=results,
+        baselines=baselines,
+        wall_s=time.monotonic() - t_start,
+        cpu_s=_cpu_s() - cpu0,
+        not_run=not_run,
     )
+
+
+NOT_RUN_OVER_UDP = "a sensor fault is injected in the plant's sensor model: in-process only (--bus none)"
+
+
+def case_bus(case: Fault, bus: str) -> str | None:
+    """Where ``case`` runs when the campaign's bus is ``bus``: "none" (in-process), "udp" (the
+    nodes as processes), or None (not run: a sensor fault over udp, :data:`NOT_RUN_OVER_UDP`).
+    A realtime case runs over udp whatever ``bus`` (:data:`NEEDS_PROCESSES`)."""
+    if case.mode == R:
+        return "udp"
+    if case.kind in SENSOR_KINDS:
+        return "none" if bus == "none" else None
+    return bus
+
+
+def _cpu_s() -> float:
+    """CPU time of this process and of its children that have ended (the node processes)."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime

@@ -49,7 +49,9 @@ from dbc.bus import BusSpec, open_bus
 from dbc.codec import Codec
 from dbc.contract import AUTHENTICATED, REQUEST, RUN_MARKER, RUN_START, SESSION
 from dbc.control import set_realtime_priority
+from dbc.link import LinkEnd
 from dbc.secoc import AUTH_ID_OFFSET, SecOC, announced_session
+from plant.sensors import SensorFault
 
 # What the gateway does to the frames of the target message while the fault is active.
 FRAME_KINDS = (
@@ -67,7 +69,10 @@ FRAME_KINDS = (
 )
 # Faults that are not frame manipulations: the campaign acts on its own (flood thread, kill -9).
 OTHER_KINDS = ("flood", "kill_ecu", "kill_plant")
-KINDS = FRAME_KINDS + OTHER_KINDS
+# A fault of a sensor, injected in the plant's sensor model (plant.sensors.SensorFault): the gateway
+# forwards its frames untouched, they carry the faulty value with intact E2E.
+SENSOR_KINDS = ("sensor",)
+KINDS = FRAME_KINDS + OTHER_KINDS + SENSOR_KINDS
 
 UNKNOWN_IDS = ((0x123, False), (0x7FF, False), (0x18DAF110, True))
 
@@ -77,10 +82,11 @@ class Fault:
     """One fault of the campaign: what, on which message, when, and the reaction it must cause.
 
     ``message`` None means every sensor message of the plant (a burst on the whole
-    segment). ``reaction`` is the defined reaction (ecu/SAFETY.md): ``discard``
-    (invalid frames rejected and counted, control continues), ``degraded`` (signal
-    timeout or implausible value -> ramp to 0 -> recovery), ``failsafe`` (the hydraulic unit releases on
-    its request timeout), ``none_defined`` (no reaction is specified for it).
+    segment); ``sensor`` is the sensor fault of kind ``sensor`` (its window is the fault's).
+    ``reaction`` is the defined reaction (ecu/SAFETY.md): ``discard`` (invalid frames
+    rejected and counted, control continues), ``degraded`` (signal timeout or implausible
+    value -> ramp to 0 -> recovery), ``failsafe`` (the hydraulic unit releases on its request
+    timeout), ``none_defined`` (no reaction is specified for it).
     """
 
     name: str
@@ -98,10 +104,17 @@ class Fault:
     raw_value: int = 0
     load: float = 0.0  # flood: target bus load (share of the nominal bitrate)
     seed: int = 1
+    sensor: SensorFault | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"fault {self.name}: unknown kind {self.kind!r} (one of {', '.join(KINDS)})")
+        if (self.kind in SENSOR_KINDS) != (self.sensor is not None):
+            raise ValueError(f"fault {self.name}: a sensor fault (kind sensor) and only it gives ``sensor``")
+        if self.sensor is not None and (
+            self.sensor.start_s != self.start_s or self.sensor.duration_s != self.duration_s
+        ):
+            raise ValueError(f"fault {self.name}: the sensor fault's window must be the fault's")
         if self.mode not in ("lockstep", "realtime"):
             raise ValueError(f"fault {self.name}: mode must be lockstep or realtime")
         if self.kind in OTHER_KINDS and self.mode != "realtime":
@@ -136,12 +149,17 @@ def _bump(d: dict[int, int], key: int, n: int = 1) -> None:
 
 class Gateway:
     """Forwards plant segment <-> ECU segment and injects the armed :class:`Fault`; with ``key``
-    it signs the authenticated frames it forwards (see the module docstring)."""
+    it signs the authenticated frames it forwards (see the module docstring).
+
+    The segments are python-can buses, or in-process segments (:class:`dbc.link.LinkEnd`s,
+    :mod:`hil.faults.inprocess`), where a frame is delivered inside ``send``: the ECU then
+    answers a forwarded clock frame while the gateway is still forwarding it (the lock is
+    reentrant)."""
 
     def __init__(
         self,
-        plant_bus: can.BusABC,
-        ecu_bus: can.BusABC,
+        plant_bus: can.BusABC | LinkEnd,
+        ecu_bus: can.BusABC | LinkEnd,
         codec: Codec | None = None,
         *,
         key: bytes | None = None,
@@ -160,17 +178,19 @@ class Gateway:
         self._sensor_ids = {m.frame_id for m in db.messages if "PLANT" in m.senders}
         self._marker_id = self.codec.message(RUN_MARKER).frame_id
         self._request_id = self.codec.message(REQUEST).frame_id
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
         self._notifiers: list[can.Notifier] = []
         self.fault: Fault | None = None
         self.arm(None)
 
     # -- lifecycle ------------------------------------------------------------------------
     def start(self) -> Gateway:
-        self._notifiers = [
-            can.Notifier(self.plant_bus, [_Call(self.from_plant)], timeout=0.05),
-            can.Notifier(self.ecu_bus, [_Call(self.from_ecu)], timeout=0.05),
-        ]
+        """Start forwarding: a python-can Notifier per bus, or the listeners on in-process segments."""
+        for bus, fn in ((self.plant_bus, self.from_plant), (self.ecu_bus, self.from_ecu)):
+            if isinstance(bus, LinkEnd):
+                bus.attach(_Call(fn))
+            else:
+                self._notifiers.append(can.Notifier(bus, [_Call(fn)], timeout=0.05))
         return self
 
     def stop(self) -> None:
@@ -352,7 +372,7 @@ class Gateway:
             self._to(self.plant_bus, msg, self.log.forwarded_to_plant)
 
     # -- helpers --------------------------------------------------------------------------
-    def _to(self, bus: can.BusABC, msg: can.Message, counts: dict[int, int]) -> None:
+    def _to(self, bus: can.BusABC | LinkEnd, msg: can.Message, counts: dict[int, int]) -> None:
         bus.send(msg)
         _bump(counts, msg.arbitration_id)
         if self._signers is not None and msg.arbitration_id in self._protected and not msg.is_extended_id:
