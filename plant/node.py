@@ -57,7 +57,7 @@ from dbc.contract import (
 )
 from dbc.e2e import CounterCheck, CounterStatus
 from dbc.link import LinkEnd
-from dbc.secoc import Pairing, SecOC, require_node_contract, session_freshness
+from dbc.secoc import AUTH_ID_OFFSET, Pairing, SecOC, require_node_contract, session_freshness
 from plant.interface import Driver, Measurement, PlantInput
 from plant.params import PlantParams
 from plant.sensors import SensorConfig, SensorSet
@@ -107,6 +107,9 @@ class RequestListener(SurvivingListener):
     """Receives ESC_BrakeRequest (checked: length, CRC, range, counter; a pressure above the hydraulic
     unit's ``p_max_bar`` is clamped to it and counted) and ESC_Status (the tick answer).
 
+    With SecOC a frame's integrity (length, CRC) is checked on arrival, before it waits for its
+    authenticator: a corrupt frame is an integrity reject (``integrity_rejected``), and its
+    authenticator, which then matches nothing, is not counted again as an authentication reject.
     An exception raised while receiving is counted (``rx_errors``) and receiving goes on."""
 
     def __init__(
@@ -130,6 +133,8 @@ class RequestListener(SurvivingListener):
             self.answered: dict[int, float] = {}  # tick -> monotonic arrival of its ESC_Status
             self.rejected = 0
             self.auth_rejected = 0  # requests without a valid, fresh authenticator (also in rejected)
+            self.integrity_rejected = 0  # authenticated requests failing length or CRC (also in rejected)
+            self._corrupt: set[int] = set()  # identifiers whose last frame failed its integrity check
             self.intrusions = 0  # frames with the plant's own identifiers from another sender
             self.over_limit = 0  # requests with a pressure above p_max_bar (clamped to it)
             self.rx_errors = 0
@@ -149,12 +154,22 @@ class RequestListener(SurvivingListener):
         pairing = self.pairing
         if pairing is not None and fid in pairing.auth_ids:
             frame, discarded = pairing.authenticator(msg)
-            for _ in range(discarded + (frame is None)):
+            protected_id = fid - AUTH_ID_OFFSET
+            orphan = frame is None and protected_id not in self._corrupt
+            self._corrupt.discard(protected_id)
+            for _ in range(discarded + orphan):
                 self._auth_reject()
             if frame is None:
                 return
             msg, fid = frame, frame.arbitration_id
         elif pairing is not None and fid in pairing.protected_ids:
+            try:  # a corrupt frame is rejected as what it is, and never waits for an authenticator
+                self.codec.check_integrity(msg)
+            except FrameError as exc:
+                self._integrity_reject(exc.kind)
+                self._corrupt.add(fid)
+                return
+            self._corrupt.discard(fid)
             for _ in range(pairing.frame(msg)):
                 self._auth_reject()  # pushed out: it never got an authenticator
             return
@@ -184,6 +199,13 @@ class RequestListener(SurvivingListener):
             else:
                 self.answered[int(d.signals["ESC_Tick"])] = now
             self._lock.notify_all()
+
+    def _integrity_reject(self, kind: RejectKind) -> None:
+        if self.monitor is not None:
+            self.monitor.rejected(kind)
+        with self._lock:
+            self.rejected += 1
+            self.integrity_rejected += 1
 
     def _auth_reject(self) -> None:
         if self.monitor is not None:
@@ -246,6 +268,7 @@ class PlantRunReport:
     sent: dict[str, int]
     rejected_requests: int
     auth_rejected_requests: int  # of which without a valid, fresh authenticator (SecOC)
+    integrity_rejected_requests: int  # of which corrupt on arrival (length, CRC), before SecOC
     intrusions: int  # frames with the plant's own identifiers from another sender
     rx_errors: int  # exceptions while receiving (transport or listener), survived
     over_limit_requests: int  # requests above the hydraulic unit's p_max (clamped to it)
@@ -466,6 +489,7 @@ class PlantNode:
             sent=dict(self.sent),
             rejected_requests=self.listener.rejected,
             auth_rejected_requests=self.listener.auth_rejected,
+            integrity_rejected_requests=self.listener.integrity_rejected,
             intrusions=self.listener.intrusions,
             rx_errors=self.listener.rx_errors,
             over_limit_requests=self.listener.over_limit,

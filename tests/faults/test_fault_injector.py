@@ -416,3 +416,59 @@ def test_a_keyed_gateway_signs_what_it_forwards_so_the_fault_meets_the_e2e_check
     rejected = rig.node.rx.snapshot().rejected
     assert rejected["crc"] == 20 and rejected["auth"] == 0, rejected
     assert any(r.mode == MODE_DEGRADED for r in recs)
+
+
+# -- the hydraulic unit's check order: integrity before authentication ---------------------------
+def _signed_request(p_fl: float, codec: Codec, signer: SecOC) -> tuple[can.Message, can.Message]:
+    from dbc.contract import REQUEST, request_signals
+
+    frame = codec.encode(REQUEST, request_signals((p_fl, 0.0, 0.0, 0.0)))
+    return frame, signer.sign(frame)
+
+
+@pytest.mark.parametrize("corruption", ["crc", "length"])
+def test_plant_counts_a_corrupt_request_as_an_integrity_reject_not_an_authentication_one(corruption):
+    """A request corrupted after it was signed (its authenticator intact) fails its CRC or length
+    on arrival: rejected as such, never waited for, and its authenticator not counted again."""
+    from plant.node import RequestListener
+
+    key = load_key(TEST_KEY_PATH)
+    rx, tx = SecOC(key), SecOC(key)
+    for s in (rx, tx):
+        s.start_session(session_freshness(0))
+    listener = RequestListener(Codec(), p_max_bar=180.0, secoc=rx)
+    rejected: list[RejectKind] = []
+
+    class Monitor:
+        def accepted(self, msg: can.Message) -> None:
+            pass
+
+        def rejected(self, kind: RejectKind) -> None:
+            rejected.append(kind)
+
+    listener.monitor = Monitor()  # type: ignore[assignment]
+    codec = Codec()
+    frame, auth = _signed_request(20.0, codec, tx)
+    data = bytearray(frame.data)
+    if corruption == "crc":
+        data[0] ^= 0x5A  # the CRC byte (profile 2: byte 0)
+    else:
+        data = data[:6]
+    bad = can.Message(
+        arbitration_id=frame.arbitration_id, is_extended_id=False, data=bytes(data), dlc=len(data)
+    )
+    for f in (bad, auth):
+        listener.on_message_received(f)
+    good, good_auth = _signed_request(30.0, codec, tx)
+    for f in (good, good_auth):
+        listener.on_message_received(f)
+    want = RejectKind.CRC if corruption == "crc" else RejectKind.LENGTH
+    assert rejected == [want]
+    assert (listener.rejected, listener.integrity_rejected, listener.auth_rejected) == (1, 1, 0)
+    assert [p for _, p in listener.requests] == [(30.0, 0.0, 0.0, 0.0)]  # the next one is applied
+    # control: an intact frame whose authenticator does not verify is an authentication reject
+    forged, _ = _signed_request(40.0, codec, SecOC(bytes(16)))
+    listener.on_message_received(forged)
+    listener.on_message_received(SecOC(bytes(16)).sign(forged))
+    assert (listener.integrity_rejected, listener.auth_rejected) == (1, 1)
+    assert len(listener.requests) == 1
