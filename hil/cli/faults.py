@@ -18,8 +18,9 @@ safe_state_ms, recovered, unsafe_requests, ramp_violations, lost_frames`` and
 more, and a summary (with ``wall_s``, ``cpu_s`` and ``not_run``). Exit status 0
 when every fault with a defined reaction (ecu/SAFETY.md) was detected, nothing
 unsafe was requested and no frame was lost; 1 otherwise. Faults without a defined
-reaction (a stuck value behind intact E2E) are reported, detected or not; a case
-not run is never counted as passed or failed, only listed.
+reaction (an INVALID sideslip frame to an ECU that does not use the optical sensor)
+are reported, detected or not; a case not run is never counted as passed or failed,
+only listed.
 """
 
 from __future__ import annotations

@@ -76,13 +76,14 @@ from dbc.contract import (
     RX_DIAG,
     RX_FAULTS,
     SESSION,
+    SIDESLIP,
     STATUS,
     PeriodMismatch,
     auth_message,
     request_pressures,
 )
 from dbc.secoc import TEST_KEY_PATH, KeyFileError, SecOC, load_key, session_signals
-from ecu.node import EcuNode
+from ecu.node import EcuNode, required_messages
 from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
 from hil import controllers, settings
@@ -105,6 +106,10 @@ from plant.vehicle import Plant
 BITRATE_BPS = 500_000  # nominal bitrate of the brakehil bus (a chassis CAN at 500 kbit/s)
 TEST = settings.load(TestSettings, TEST_CONFIG)  # the campaign's manoeuvre: sections swd and campaign
 A_DEG = TEST.campaign.a_deg  # the default steering amplitude A (hil/r13h.yaml campaign.a_deg)
+# The optical sideslip sensor's frame is supervised only where the ECU requires it (ecu/node.yaml
+# sideslip_source: sensor, the test vehicle); the production ECU uses its own estimate, so a
+# rejected sideslip frame is only discarded and an intact one marked INVALID has no effect.
+SIDESLIP_REQUIRED = SIDESLIP in required_messages(settings.load(NodeConfig, ECU_CONFIG))
 FLOOD_ID = 0x001  # an identifier the DBC does not know, with the highest priority: a babbling node
 
 
@@ -142,7 +147,7 @@ CASES: tuple[Fault, ...] = (
         "out_of_range",
         "raw_value",
         L,
-        "degraded",
+        "degraded" if SIDESLIP_REQUIRED else "discard",
         T_ON,
         0.5,
         message="VEH_Sideslip",
@@ -153,7 +158,7 @@ CASES: tuple[Fault, ...] = (
         "invalid_value",
         "raw_value",
         L,
-        "degraded",
+        "degraded" if SIDESLIP_REQUIRED else "none_defined",
         T_ON,
         0.5,
         message="VEH_Sideslip",

@@ -126,9 +126,11 @@ def test_full_campaign(tmp_path):
     assert len(defined) >= 12 and all(c["detected"] for c in defined)
     assert s["unsafe_requests"] == 0 and s["lost_frames"] == 0 and s["ramp_violations"] == 0
     assert not s["not_recovered"]
-    lock = [c for c in defined if c["mode"] == "lockstep"]
+    lock = [c for c in defined if c["mode"] == "lockstep" and c["kind"] != "sensor"]
     assert all(c["detection_ms"] <= 80.0 for c in lock if c["fault"] != "stuck")
     assert next(c for c in lock if c["fault"] == "stuck")["detection_ms"] <= 200.0
+    sensor = [c for c in d["cases"] if c["kind"] == "sensor"]  # in-process: the sensor model's faults
+    assert len(sensor) == 7 and all(c["bus"] == "none" and c["detected"] for c in sensor)
     flood = next(c for c in d["cases"] if c["fault"] == "flood")
     assert flood["extra"]["bus_load"] >= 0.9
     assert r.returncode in (0, 1) and "Traceback" not in r.stderr
