@@ -10,8 +10,10 @@ box:
   # Yaw-rate error: the reference (19) saturates at ay_max / v (0.37 rad/s at 80 km/h) and
   # the sine with dwell reverses it within 0.7 s, so the error reaches about 1.3 times that.
   e_max_radps: 0.5
-  # Rear slip angle: the bound is 4.5 deg; the controlled SUV stays inside 6.7 deg.
-  alpha_r_max_rad: 0.12
+  # Rear slip angle: the bound is 4.5 deg; the controlled SUV stays inside 6.7 deg with the
+  # optical sideslip sensor and reaches 7.2 deg with the production sensor set (on-board
+  # estimator) at 270 deg; 8.6 deg leaves room for the estimator's error.
+  alpha_r_max_rad: 0.15
   # Speed: 80 +- 2 km/h at the start (upper edge 82.8 km/h); the controlled SUV brakes down
   # to 52.7 km/h while the ESC acts, v_min = 50.4 km/h.
   v_min_mps: 14.0
@@ -38,7 +40,9 @@ tolerances:
   #     |dJ| <= 0.0005 pp, RMS 3.1 bar (worst run 5.6), every run passes, no fallback;
   #   0.9/0.45/0.45: 3,035 regions, 205 kB; |dJ| <= 0.012 pp, RMS 3.2 bar (worst 5.6), and
   #     16 ticks where layer 3 refused a law value (+200 N: a driving force) and fell back.
-  # Tighter values exceed the seed's complexity (rho 0.25: about 5,700 regions).
+  # (the three with the alpha_R box at 0.12 rad). With the box at 0.15 rad, 0.8/0.4/0.4 gives
+  # 4,981 regions in 374 kB; the partitions beyond the rear-slip bound hold up to 313 regions.
+  # Tighter values exceed the seed's complexity (rho 0.25: about 5,700 regions at 0.12 rad).
   eps: 0.8
   rho: 0.4
   gamma: 0.4
