@@ -119,6 +119,7 @@ class PlausibilityConfig:
     # wheel-speed dropout: an unbraked wheel below this share of the speed estimate
     dropout_ratio: float = field(metadata=_m("-", gt=0.0, lt=1.0))
     dropout_debounce_cycles: int = field(metadata=_m("ECU cycles", ge=1, le=500))
+    dropout_recovery_cycles: int = field(metadata=_m("ECU cycles", ge=1, le=500))  # after braked/unloaded
 
 
 @dataclass(frozen=True)

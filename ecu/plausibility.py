@@ -66,7 +66,11 @@ steering_tolerance_rel * |that|`` (``steering_debounce_cycles`` ticks).
 
 Wheel-speed dropout: an unbraked wheel below ``dropout_ratio`` of the speed
 estimate for ``dropout_debounce_cycles`` ticks, while ``|ay| <= lift_ay_mps2`` (a
-lifted inner wheel legitimately slows down).
+lifted inner wheel legitimately slows down). A wheel that fell below that share
+while braked or while ``|ay| > lift_ay_mps2`` (a wheel locked by the brake, an
+unloaded inner wheel) is given ``dropout_recovery_cycles`` instead before it
+counts as a dropout: a locked wheel that lifted keeps its standstill until it
+touches down again.
 
 Offsets: a learnt yaw-rate or ay offset beyond the sensor's specification
 (:class:`ecu.estimator.OffsetLearner`) is a fault.
@@ -209,6 +213,7 @@ class PlausibilityMonitor:
         self._steer_disagree = 0
         self._ay_disagree = 0
         self._dropout = [0, 0, 0, 0]
+        self._slowed = [False, False, False, False]  # slow since it was braked or unloaded
         self._quiet = 0
         self._prev: tuple[float, float, float] | None = None  # corrected r (rad/s), ay, swa (rad): last tick
         self._beta_prev: float | None = None  # sideslip sensor at the previous tick (None: not fresh)
@@ -357,10 +362,14 @@ class PlausibilityMonitor:
         dropout = False
         if wheels_fresh:
             for i in range(4):
-                low = moving and p_act_bar[i] <= c.brake_free_bar and abs(ay) <= c.lift_ay_mps2
-                low = low and w[i] * self.wheel_radius_m < c.dropout_ratio * v_mps
-                self._dropout[i] = self._dropout[i] + 1 if low else 0
-        dropout = max(self._dropout) >= c.dropout_debounce_cycles
+                slow = moving and w[i] * self.wheel_radius_m < c.dropout_ratio * v_mps
+                free = p_act_bar[i] <= c.brake_free_bar and abs(ay) <= c.lift_ay_mps2
+                self._slowed[i] = slow and (self._slowed[i] or not free)
+                self._dropout[i] = self._dropout[i] + 1 if slow and free else 0
+        dropout = any(
+            n >= (c.dropout_recovery_cycles if slowed else c.dropout_debounce_cycles)
+            for n, slowed in zip(self._dropout, self._slowed, strict=True)
+        )
         offset = offsets is not None and (
             offsets.yaw_rate_estimate_radps != offsets.yaw_rate_applied_radps
             or offsets.ay_estimate_mps2 != offsets.ay_applied_mps2

@@ -256,6 +256,26 @@ def test_wheel_speed_dropout_of_an_unbraked_wheel():
         assert not f.wheel_dropout
 
 
+def test_a_wheel_locked_by_the_brake_is_given_time_to_spin_up_after_release():
+    # a locked inner wheel that lifted stands still after its brake is released (until it touches
+    # down): the recovery window, not the dropout debounce; a sensor dead for that long is a fault
+    mon = _without_rate_limits()
+    w = list(_consistent(0.0)["wheels"])
+    w[3] = 0.0
+    locked = _kw({"r": 0.0, "ay": 0.0, "wheels": tuple(w)}) | {"p_act_bar": (0.0, 0.0, 0.0, 120.0)}
+    released = _kw({"r": 0.0, "ay": 0.0, "wheels": tuple(w)})
+    assert not any(mon.step(**locked).wheel_dropout for _ in range(5))
+    flags = [mon.step(**released) for _ in range(CFG.dropout_recovery_cycles)]
+    assert CFG.dropout_recovery_cycles > 2 * CFG.dropout_debounce_cycles
+    assert not any(f.wheel_dropout for f in flags[:-1]) and flags[-1].wheel_dropout
+    mon.reset()  # a wheel that spun up again and then drops out: the short debounce again
+    rolling = _kw({"r": 0.0, "ay": 0.0, "wheels": _consistent(0.0)["wheels"]})
+    assert not any(mon.step(**locked).wheel_dropout for _ in range(5))
+    assert not any(mon.step(**rolling).wheel_dropout for _ in range(3))
+    flags = [mon.step(**released) for _ in range(CFG.dropout_debounce_cycles)]
+    assert flags[-1].wheel_dropout and not flags[-2].wheel_dropout
+
+
 def test_an_offset_beyond_the_sensor_specification_is_a_fault():
     mon = kit.monitor()
     lim = kit.NODE.offset_learning.max_yaw_rate_offset_radps
