@@ -86,6 +86,7 @@ from ecu.friction import FrictionEstimator, VehicleGeometry
 from ecu.interface import BrakeRequest, Controller, SensorData
 from ecu.nodeconfig import NodeConfig
 from ecu.plausibility import DEG, PlausibilityFlags, PlausibilityMonitor
+from ecu.slip import SlipLimiter
 
 ClockSink = Callable[[int, float], object]  # (tick, monotonic arrival)
 
@@ -366,6 +367,9 @@ class EcuNode:
         self.secoc = secoc  # authenticator frames (dbc.secoc): verified on receipt, sent after requests
         self.rx = RxSupervisor(self.codec, on_clock=self._on_clock, secoc=secoc, echoes=transport_echoes(bus))
         self.estimator = Estimator(config.estimator, config.period_s)
+        self.slip = SlipLimiter(
+            config.wheel_slip, track_m=config.estimator.track_m, p_max_bar=config.supervision.p_max_bar
+        )
         self.friction = FrictionEstimator(
             config.friction,
             VehicleGeometry.of(config.estimator, config.friction.yaw_inertia_kgm2),
@@ -407,6 +411,7 @@ class EcuNode:
         self.controller.reset()
         self.estimator.reset()
         self.friction.reset()
+        self.slip.reset()
         self.offsets.reset()
         self._beta_est_prev = 0.0
         self.plausibility.reset()
@@ -460,6 +465,15 @@ class EcuNode:
         if sensors is not None and not self.degraded:
             request = self.controller.step(sensors)
         p, clamp, fallback = self._safe_requests(request)
+        if sensors is not None:  # the ABS function: a wheel past its slip limit gets less pressure
+            p = self.slip.limit(
+                p,
+                v_mps=sensors.v_mps,
+                yaw_rate_radps=sensors.yaw_rate_radps,
+                wheel_speed_mps=sensors.wheel_speed_mps,
+                p_act_bar=sensors.p_act_bar,
+                period_s=cfg.period_s,
+            )
         if plaus is not None and not plaus.plausible and not self.degraded:
             # a value under suspicion (rate-limited, or disagreeing while the check debounces) builds
             # no pressure: the requests may fall, not rise, until it is plausible again or a fault
@@ -710,7 +724,10 @@ class EcuNode:
             max_compute_ms=st.max_compute_ms,
             overruns=st.fault_ticks[OVERRUN_BIT],
             trace=str(trace_path) if trace_path is not None else None,
-            extra={"plausibility_events": float(self.plausibility.events)},
+            extra={
+                "plausibility_events": float(self.plausibility.events),
+                "slip_limited_ticks": float(self.slip.limited_ticks),
+            },
         )
 
 

@@ -119,3 +119,13 @@ friction:                       # road-friction estimator (ecu/friction.py); mu:
   wheel_inertia_kgm2: 1.2         # wheel + tyre + disc (0.5-1.7 kg m^2)
   hold_s: 5.0                     # the last excited estimate is kept this long ...
   relax_tau_s: 10.0               # ... then relaxes to nominal_mu
+
+wheel_slip:                       # the brake ECU's ABS function under the controller (ecu/slip.py)
+  enabled: true
+  release_slip: 0.15              # a braked wheel slipping more than 15 % (past the tyre's force peak at
+                                  #   ~10-12 %): its pressure ceiling drops to ...
+  release_factor: 0.5             #   half its actual pressure (one release step per 20 ms tick)
+  reapply_slip: 0.08              # below 8 % the ceiling rises again ...
+  reapply_bar_per_s: 600.0        #   at 600 bar/s (0 -> 180 bar in 0.3 s)
+  brake_free_bar: 1.0             # an unbraked wheel is never released
+  min_speed_mps: 3.0              # below 11 km/h no slip control (the car is stopping)

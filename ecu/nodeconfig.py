@@ -150,6 +150,25 @@ class FrictionConfig:
 
 
 @dataclass(frozen=True)
+class WheelSlipConfig:
+    """The brake ECU's wheel-slip limitation (ecu/slip.py)."""
+
+    enabled: bool
+    release_slip: float = field(metadata=_m("-", gt=0.0, lt=1.0))  # braked wheel beyond: release
+    reapply_slip: float = field(metadata=_m("-", ge=0.0, lt=1.0))  # below: the ceiling rises again
+    release_factor: float = field(metadata=_m("-", ge=0.0, lt=1.0))  # ceiling = this x actual pressure
+    reapply_bar_per_s: float = field(metadata=_m("bar/s", gt=0.0, le=1.0e5))
+    brake_free_bar: float = field(metadata=_m("bar", ge=0.0, le=50.0))  # more actual pressure: braked
+    min_speed_mps: float = field(metadata=_m("m/s", gt=0.0, le=20.0))  # below: no slip control
+
+    def __post_init__(self) -> None:
+        if self.reapply_slip >= self.release_slip:
+            raise ValueError(
+                f"reapply_slip ({self.reapply_slip}) must be below release_slip ({self.release_slip})"
+            )
+
+
+@dataclass(frozen=True)
 class NodeConfig:
     """The ECU process."""
 
@@ -161,6 +180,7 @@ class NodeConfig:
     offset_learning: OffsetLearningConfig
     plausibility: PlausibilityConfig
     friction: FrictionConfig
+    wheel_slip: WheelSlipConfig
 
     def __post_init__(self) -> None:
         check_period(self.period_s, "period_s", REQUEST)  # the tick is ESC_BrakeRequest's cycle
