@@ -83,8 +83,9 @@ plausibility:                   # ecu/plausibility.py; a fault here -> degraded 
   steering_debounce_cycles: 5   # 100 ms
   dropout_ratio: 0.5            # an unbraked wheel at less than half the speed estimate ...
   dropout_debounce_cycles: 10   #   for 10 ticks (200 ms): a wheel that lifted and stopped spins up again
-  dropout_recovery_cycles: 75   # 1.5 s for a wheel that slowed while braked or unloaded: a locked inner wheel
-                                #   that lifted stands still until it touches down again
+  dropout_recovery_cycles: 25   # 0.5 s for a wheel that slowed while braked or unloaded: a locked inner wheel
+                                #   that lifted stands still until it touches down again (the slip limiter
+                                #   releases a locked wheel within ~0.15 s)
                                 #   within ~0.1 s of touching down (SWD 6.5A)
 
 
