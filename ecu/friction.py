@@ -264,8 +264,8 @@ class FrictionScheduled:
     the member of the highest level at or below ``margin * SensorData.mu_est`` (the lowest level
     below them all; the top level while the estimate is at or above it: no evidence of a lower
     friction). A lower level is taken at once; a higher one only when the estimate has cleared
-    it by ``hysteresis`` for ``raise_ticks`` ticks in a row (1 s: not within one manoeuvre, no
-    chattering at an estimate on a boundary). A member taken over starts
+    it by ``hysteresis`` (the top level: reached it) for ``raise_ticks`` ticks in a row (1 s: not
+    within one manoeuvre, no chattering at an estimate on a boundary). A member taken over starts
     afresh (its memory is of another road). Without an estimate the level stays (dry at the start)."""
 
     def __init__(
@@ -308,12 +308,18 @@ class FrictionScheduled:
         if mu_est is None or not math.isfinite(mu_est):
             return self.level
         target = self.margin * mu_est
-        if mu_est >= self.levels[0]:
+        top = mu_est >= self.levels[0]
+        if top:
             target = self.levels[0]  # no evidence of a lower friction: the top level (dry)
         want = next((lv for lv in self.levels if lv <= target), self.levels[-1])
         if want > self.level:
-            self._raise_ticks = self._raise_ticks + 1 if target >= want + self.hysteresis else 0
-            return want if self._raise_ticks >= self.raise_ticks else self.level
+            # the top level is cleared by an estimate at or above it (it cannot exceed it by more)
+            cleared = top or target >= want + self.hysteresis
+            self._raise_ticks = self._raise_ticks + 1 if cleared else 0
+            if self._raise_ticks < self.raise_ticks:
+                return self.level
+            self._raise_ticks = 0  # the next raise counts its own ticks
+            return want
         self._raise_ticks = 0
         return want
 

@@ -1,6 +1,8 @@
 # firmware_c: the explicit NMPC law in C99 (hand-written evaluator + generated tables).
 #
-#   make              build/libenmpc.so        shared library for ctypes (ecu/firmware.py)
+#   make              build/libenmpc.so        shared library for ctypes (ecu/firmware.py), and
+#                     build/roads/R/libenmpc.so for every road R of generated/R/
+#   make roads        the roads' libraries only
 #   make asan         build/libenmpc_asan.so   the same with AddressSanitizer + UBSan (tests)
 #   make bench        build/enmpc_bench        native timing loop (brakehil bench)
 #   make mcu          build/mcu/enmpc_mcu.elf  Cortex-M4F cross-build (arm-none-eabi-gcc), prints flash/RAM
@@ -9,6 +11,9 @@
 #
 # GEN_DIR selects the generated tables (default: the committed law); BUILD_DIR the output
 # directory. Tests build synthetic laws with GEN_DIR=... BUILD_DIR=... .
+# Roads: every subdirectory R of GEN_DIR with generated tables (brakehil codegen --road R: the
+# law of one road friction, ecu/explicit/roads) is built by `make` too, the same sources
+# compiled against R's tables, into BUILD_DIR/roads/R/libenmpc.so.
 # The generated files (the law's tables, enmpc_abi.h) come from `brakehil codegen`; this
 # Makefile never runs Python, so it builds on a machine with only a C compiler.
 
@@ -19,10 +24,12 @@ BUILD_DIR ?= build
 CSTD := -std=c99
 WARN := -Wall -Wextra -Werror -pedantic -Wshadow -Wstrict-prototypes -Wmissing-prototypes
 CPPFLAGS_ALL := -Iinclude -Isrc -I$(GEN_DIR)
-SRCS := $(wildcard src/*.c) $(GEN_DIR)/enmpc_law_data.c
+CORE_SRCS := $(wildcard src/*.c)
+CORE_HDRS := $(wildcard include/*.h src/*.h)
+SRCS := $(CORE_SRCS) $(GEN_DIR)/enmpc_law_data.c
 # Only the functions marked ENMPC_API are exported from the shared libraries.
 SHARED := -fvisibility=hidden -DENMPC_SHARED
-HDRS := $(wildcard include/*.h src/*.h) $(GEN_DIR)/enmpc_law_data.h $(GEN_DIR)/enmpc_abi.h
+HDRS := $(CORE_HDRS) $(GEN_DIR)/enmpc_law_data.h $(GEN_DIR)/enmpc_abi.h
 
 ARM_CC := arm-none-eabi-gcc
 ARM_SIZE := arm-none-eabi-size
@@ -30,13 +37,24 @@ ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -Os \
              -ffunction-sections -fdata-sections -fstack-usage
 MCU_DIR := $(BUILD_DIR)/mcu
 
-.PHONY: all asan bench mcu cppcheck clean
+ROADS := $(patsubst $(GEN_DIR)/%/enmpc_law_data.c,%,$(wildcard $(GEN_DIR)/*/enmpc_law_data.c))
+ROAD_LIBS := $(foreach r,$(ROADS),$(BUILD_DIR)/roads/$(r)/libenmpc.so)
 
-all: $(BUILD_DIR)/libenmpc.so
+.PHONY: all roads asan bench mcu cppcheck clean
+
+all: $(BUILD_DIR)/libenmpc.so $(ROAD_LIBS)
+
+roads: $(ROAD_LIBS)
 
 $(BUILD_DIR)/libenmpc.so: $(SRCS) $(HDRS) Makefile
 	@mkdir -p $(BUILD_DIR)
 	$(CC) $(CSTD) -O2 $(WARN) -fPIC -shared $(SHARED) $(CPPFLAGS_ALL) -o $@ $(SRCS) -lm
+
+$(BUILD_DIR)/roads/%/libenmpc.so: $(CORE_SRCS) $(CORE_HDRS) $(GEN_DIR)/%/enmpc_law_data.c \
+  $(GEN_DIR)/%/enmpc_law_data.h $(GEN_DIR)/%/enmpc_abi.h Makefile
+	@mkdir -p $(dir $@)
+	$(CC) $(CSTD) -O2 $(WARN) -fPIC -shared $(SHARED) -Iinclude -Isrc -I$(GEN_DIR)/$* -o $@ \
+	  $(CORE_SRCS) $(GEN_DIR)/$*/enmpc_law_data.c -lm
 
 asan: $(BUILD_DIR)/libenmpc_asan.so
 

@@ -2,7 +2,13 @@
 ``implicit_adaptive`` (experimental: the implicit NMPC scheduled on the ECU's road-friction estimate,
 one OCP per friction level of :data:`ecu.friction.SCHEDULE_LEVELS`,
 :class:`ecu.friction.FrictionScheduled`; its closed-loop results on low friction are mixed, better in
-some runs and worse in others than the dry-calibrated NMPC, see the README).
+some runs and worse in others than the dry-calibrated NMPC, see the README), ``explicit_adaptive``
+(the explicit law of every synthesised road, :mod:`ecu.explicit.roads`, each its own C library,
+scheduled by the same :class:`ecu.friction.FrictionScheduled` rule over those roads' levels).
+
+``explicit`` stays the dry law alone (the law the R13-H series and the fidelity measures judge);
+``explicit_adaptive`` is its friction-scheduled counterpart, as ``implicit_adaptive`` is the
+implicit NMPC's, so that a campaign compares like with like.
 
 The harness is the layer that loads configurations and wires blocks, so the
 factory lives here, not in ``ecu/``. An explicit law whose C library is not built
@@ -18,13 +24,13 @@ from pathlib import Path
 from ecu import firmware
 from ecu.config import DEFAULT_PATH as CONTROLLER_CONFIG
 from ecu.config import ControllerConfig
-from ecu.explicit import artifact
+from ecu.explicit import artifact, roads
 from ecu.friction import FrictionScheduled, config_for_friction
 from ecu.implicit import ImplicitNmpc
 from ecu.interface import Controller, PassiveController
 from hil import settings
 
-CONTROLLERS = ("passive", "implicit", "explicit", "implicit_adaptive")
+CONTROLLERS = ("passive", "implicit", "explicit", "implicit_adaptive", "explicit_adaptive")
 
 
 class ControllerUnavailable(RuntimeError):
@@ -54,7 +60,33 @@ def make_controller(name: str, *, config_path: Path | None = None) -> Controller
             return firmware.FirmwareController()
         except (firmware.FirmwareError, artifact.LawError, OSError) as exc:
             raise ControllerUnavailable(f"controller 'explicit' is not usable: {exc}") from None
+    if name == "explicit_adaptive":
+        return explicit_adaptive()
     raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}")
+
+
+def road_controller(road: roads.Road) -> firmware.FirmwareController:
+    """The C law of ``road`` from its own library; ControllerUnavailable says what to build."""
+    try:
+        return firmware.FirmwareController(road.law_path, road.lib_path)
+    except (firmware.FirmwareError, artifact.LawError, OSError) as exc:
+        raise ControllerUnavailable(
+            f"controller 'explicit_adaptive': road {road.name} is not usable: {exc} "
+            f"(brakehil codegen --road {road.name} && make -C firmware_c)"
+        ) from None
+
+
+def explicit_adaptive(available: tuple[roads.Road, ...] | None = None) -> FrictionScheduled:
+    """The explicit laws of ``available`` (default: every synthesised road), each loaded now (a road
+    that cannot be used is an error before the run, not at the tick that selects it), scheduled
+    on the friction estimate over their levels."""
+    use = roads.synthesised() if available is None else available
+    if not any(r.mu == roads.DRY_MU for r in use):
+        raise ControllerUnavailable(
+            "controller 'explicit_adaptive' needs the dry law (ecu/explicit/law.json)"
+        )
+    members = {r.mu: road_controller(r) for r in use}
+    return FrictionScheduled(members.__getitem__, levels=tuple(members))
 
 
 def yaw_rate_error_bound_radps(name: str, *, config_path: Path | None = None) -> float:

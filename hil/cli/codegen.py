@@ -10,27 +10,28 @@ from pathlib import Path
 from ecu import codegen
 from ecu.explicit import artifact
 from hil.cli import UsageError
-from hil.cli.law import add_law_option
+from hil.cli.law import add_law_option, selected_road
 
 DESCRIPTION = """\
 Write enmpc_law_data.c and enmpc_law_data.h (the law's tables) and enmpc_abi.h (the constants
 the C shares with Python) from the law artifact, and print the worst-case operation count of one
-evaluation. Then rebuild the library: make -C firmware_c."""
+evaluation. With --road, the law of that road friction (ecu/explicit/roads) into its own directory
+firmware_c/generated/<road>. Then rebuild the libraries: make -C firmware_c."""
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "codegen",
-        help="write the C tables of the explicit law (firmware_c/generated)",
+        help="write the C tables of the explicit law (firmware_c/generated[/<road>])",
         description=DESCRIPTION,
     )
     add_law_option(p)
     p.add_argument(
         "--out",
         type=Path,
-        default=codegen.DEFAULT_OUT,
         metavar="DIR",
-        help="output directory (default: firmware_c/generated)",
+        help="output directory (default: the road's, firmware_c/generated for the dry road and "
+        "firmware_c/generated/<road> for the others)",
     )
     p.add_argument(
         "--search",
@@ -62,21 +63,23 @@ def run(args: argparse.Namespace) -> int:
     """Generate (or check) the files; print the summary with the worst-case operation count."""
     if args.tree_rows < 0:
         raise UsageError(f"--tree-rows must be >= 0, got {args.tree_rows}")
+    road, law_path = selected_road(args)
+    out = args.out if args.out is not None else road.generated_dir
     try:
-        gen = codegen.generate_file(args.law, search=args.search, tree_rows=args.tree_rows)
+        gen = codegen.generate_file(law_path, search=args.search, tree_rows=args.tree_rows)
     except artifact.LawError as exc:
         raise UsageError(str(exc)) from None
     if args.check:
-        stale = gen.stale(args.out)
+        stale = gen.stale(out)
         if stale:
             print(
-                f"{codegen.display(args.out)}: {', '.join(stale)} out of date for law {gen.law_hash}: "
+                f"{codegen.display(out)}: {', '.join(stale)} out of date for law {gen.law_hash}: "
                 "run brakehil codegen",
                 file=sys.stderr,
             )
             return 1
     else:
-        gen.write(args.out)
+        gen.write(out)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(gen.to_json(), indent=2, sort_keys=True) + "\n")

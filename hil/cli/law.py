@@ -6,9 +6,10 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from ecu.codegen import stats
-from ecu.explicit import artifact, packed, synth, zero
+from ecu.explicit import artifact, packed, roads, zero
 from hil.cli import UsageError
 
 INFO_DESCRIPTION = """\
@@ -20,15 +21,35 @@ visits on the sine-with-dwell points, and the points without output in the artif
 tables."""
 
 
+ROADS_DESCRIPTION = """\
+Print, for every road friction level with a law (ecu/explicit/roads), the law's regions, table
+bytes and worst-case operation count (packed as brakehil codegen does), whether its generated
+tables are current and its library built, and the totals against the budgets: each road's
+tables within 1 MiB, all roads together within 4 MiB. Exit status 1 when a budget is exceeded."""
+
+
 def add_law_option(p: argparse.ArgumentParser) -> None:
-    """``--law FILE``, the law artifact a command reads (the same in every subcommand)."""
+    """``--law FILE`` or ``--road NAME``: the law artifact a command reads (the same in every subcommand)."""
     p.add_argument(
         "--law",
         type=Path,
-        default=synth.LAW_PATH,
         metavar="FILE",
-        help="law artifact (default: ecu/explicit/law.json)",
+        help="law artifact (default: the road's, ecu/explicit/law.json for the dry road)",
     )
+    p.add_argument(
+        "--road",
+        choices=roads.NAMES,
+        help="the law of this road friction (ecu/explicit/roads): dry (default) or mu<level>; "
+        "with it the command uses that road's artifact, settings, tables and library",
+    )
+
+
+def selected_road(args: argparse.Namespace) -> tuple[roads.Road, Path]:
+    """The road of ``--road`` (dry by default) and the artifact to read (``--law`` or the road's)."""
+    if args.law is not None and args.road is not None:
+        raise UsageError("--law and --road exclude each other (--road names the road's artifact)")
+    road = roads.by_name(args.road or "dry")
+    return road, args.law if args.law is not None else road.law_path
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -54,6 +75,11 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     )
     info.add_argument("--seed", type=int, default=1, metavar="S", help="seed of those points (default 1)")
     info.set_defaults(func=run_info)
+    rd = sub.add_parser(
+        "roads", help="the laws of every road friction and their budgets", description=ROADS_DESCRIPTION
+    )
+    rd.add_argument("--json", type=Path, metavar="FILE", help="also write the figures to FILE (JSON)")
+    rd.set_defaults(func=run_roads)
 
 
 def summary(law: artifact.Law) -> dict:
@@ -130,11 +156,14 @@ def _num(v: object) -> str:
 def run_info(args: argparse.Namespace) -> int:
     if args.samples < 1:
         raise UsageError(f"--samples must be >= 1, got {args.samples}")
+    road, law_path = selected_road(args)
     try:
-        law = artifact.load(args.law)
+        law = artifact.load(law_path)
     except artifact.LawError as exc:
         raise UsageError(str(exc)) from None
     info = summary(law)
+    if args.law is None:
+        info["road"] = {"name": road.name, "mu": road.mu}
     if args.tables:
         from hil.benchmarks.implicit import sample_points
 
@@ -150,3 +179,59 @@ def run_info(args: argparse.Namespace) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(info, indent=2, sort_keys=True) + "\n")
     return 0
+
+
+def road_figures() -> dict:
+    """Every synthesised road's figures (:data:`ROADS_DESCRIPTION`) and the totals."""
+    from ecu import codegen
+
+    rows: list[dict[str, Any]] = []
+    for road in roads.synthesised():
+        gen = codegen.generate_file(road.law_path)
+        rows.append(
+            {
+                "road": road.name,
+                "mu": road.mu,
+                "law_hash": gen.law_hash,
+                "partitions": gen.stats.partitions,
+                "regions": gen.stats.regions,
+                "table_bytes": gen.stats.table_bytes,
+                "ops": gen.ops.to_json(),
+                "tables_current": gen.is_current(road.generated_dir),
+                "library_built": road.lib_path.is_file(),
+                "within_budget": gen.stats.table_bytes <= roads.ROAD_BUDGET_BYTES,
+            }
+        )
+    total = sum(r["table_bytes"] for r in rows)
+    return {
+        "roads": rows,
+        "total_table_bytes": total,
+        "road_budget_bytes": roads.ROAD_BUDGET_BYTES,
+        "total_budget_bytes": roads.TOTAL_BUDGET_BYTES,
+        "within_budget": total <= roads.TOTAL_BUDGET_BYTES and all(r["within_budget"] for r in rows),
+    }
+
+
+def run_roads(args: argparse.Namespace) -> int:
+    try:
+        info = road_figures()
+    except artifact.LawError as exc:
+        raise UsageError(str(exc)) from None
+    for r in info["roads"]:
+        o = r["ops"]
+        print(
+            f"{r['road']:>6} (mu {r['mu']:g}) law {r['law_hash']}: {r['partitions']} partitions, "
+            f"{r['regions']} regions, {r['table_bytes']} table bytes; worst case {o['depth_max']} nodes + "
+            f"{o['rows_worst']} half-planes ({o['flops_worst']} arithmetic ops); tables "
+            f"{'current' if r['tables_current'] else 'STALE (brakehil codegen --road ' + r['road'] + ')'}, "
+            f"library {'built' if r['library_built'] else 'MISSING (make -C firmware_c)'}"
+        )
+    print(
+        f"total {info['total_table_bytes']} table bytes (budget {info['total_budget_bytes']}, "
+        f"{info['road_budget_bytes']} per road): {'within' if info['within_budget'] else 'OVER'} budget",
+        flush=True,
+    )
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(info, indent=2, sort_keys=True) + "\n")
+    return 0 if info["within_budget"] else 1

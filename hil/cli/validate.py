@@ -6,10 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from ecu.config import DEFAULT_PATH as CONTROLLER_CONFIG
-from ecu.explicit import artifact, local, synth, validation
+from ecu.explicit import artifact, local, validation
 from hil.cli import UsageError
-from hil.cli.law import add_law_option
+from hil.cli.law import add_law_option, selected_road
 from hil.cli.synth import Progress, configs
 
 DESCRIPTION = """\
@@ -25,7 +24,9 @@ asks for more than 0.5 bar on a wheel); missed interventions (the NLP brakes mor
 a wheel, the law less than 100 N on every wheel); and the largest jumps of the law across e = 0,
 across partition faces and across the boundary of layer 0 (the zero-move certificate), each as a
 fraction of full brake force, with where. The law must have been made from the current
-configuration (otherwise: run brakehil synth). The result (JSON) goes to standard output and,
+configuration (otherwise: run brakehil synth). With --road, the law of that road friction
+(ecu/explicit/roads): its artifact, its settings (the NLP at that road's friction) and its own
+library firmware_c/build/roads/<road>/libenmpc.so. The result (JSON) goes to standard output and,
 with --json, to a file; progress goes to standard error."""
 
 
@@ -64,16 +65,15 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--config",
         type=Path,
-        default=synth.DEFAULT_PATH,
         metavar="FILE",
-        help="synthesis settings the law must match (default: ecu/explicit/synth.yaml)",
+        help="synthesis settings the law must match (default: the road's, ecu/explicit/synth.yaml "
+        "for the dry road)",
     )
     p.add_argument(
         "--controller-config",
         type=Path,
-        default=CONTROLLER_CONFIG,
         metavar="FILE",
-        help="controller settings (default: ecu/controller.yaml)",
+        help="controller settings (default: the road's, ecu/controller.yaml for the dry road)",
     )
     p.set_defaults(func=run)
 
@@ -83,17 +83,22 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--samples must be >= 1, got {args.samples}")
     if args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
-    ccfg, _, chash = configs(args.controller_config, args.config)
+    road, law_path = selected_road(args)
+    ccfg, _, chash = configs(
+        args.controller_config or road.controller_path, args.config or road.synth_path
+    )
     try:
-        law = artifact.load(args.law)
-        law.check_config(chash, args.law)
+        law = artifact.load(law_path)
+        law.check_config(chash, law_path)
     except artifact.LawError as exc:
         raise UsageError(str(exc)) from None
     from ecu.firmware import FirmwareError
     from ecu.ocp import Ocp
 
+    # the dry road's library is the default one (BRAKEHIL_FIRMWARE_LIB may override it)
+    lib = road.lib_path if args.law is None and road.name != "dry" else None
     try:
-        evaluator = validation.LawEvaluator(law, args.evaluator)
+        evaluator = validation.LawEvaluator(law, args.evaluator, lib)
     except FirmwareError as exc:
         raise UsageError(f"--evaluator c: {exc}") from None
     progress = None if args.no_progress else Progress("validate", "samples")

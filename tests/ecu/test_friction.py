@@ -185,3 +185,15 @@ def test_the_friction_config_scales_the_tyre_peaks_and_the_reference_limit():
     assert low.tyre.mu_longitudinal == pytest.approx(0.3 * cfg.tyre.mu_longitudinal)
     assert low.references.ay_max_mps2 == pytest.approx(0.3 * cfg.references.ay_max_mps2)
     assert low.vehicle == cfg.vehicle and low.ocp == cfg.ocp
+
+
+def test_the_scheduled_controller_returns_to_the_top_level_once_the_estimate_reaches_it():
+    """The top level cannot be exceeded by the hysteresis (the estimate is capped there): an estimate
+    at or above it for raise_ticks ticks in a row brings the top member back."""
+    made: list[float] = []
+    sched = FrictionScheduled(lambda mu: Member(mu, made), margin=0.8, hysteresis=0.05, raise_ticks=3)
+    assert sched.step(_at(0.4)).diag["member"] == 0.3
+    assert [sched.step(_at(1.0)).diag["member"] for _ in range(3)] == [0.3, 0.3, 1.0]
+    assert sched.step(_at(0.4)).diag["member"] == 0.3
+    steps = [sched.step(_at(mu)).diag["member"] for mu in (1.0, 1.0, 0.99, 1.0, 1.0, 1.2)]
+    assert steps == [0.3, 0.3, 0.7, 0.7, 0.7, 1.0]  # 0.99 (0.792) clears 0.7; 1.0 counts afresh
