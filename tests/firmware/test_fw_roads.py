@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import subprocess
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +29,16 @@ from hil.cli.law import road_figures
 from hil.settings import load
 
 COMMITTED = [r for r in roads.synthesised() if r.name != "dry"]
+_GEN: dict[str, codegen.GeneratedLaw] = {}
+_GENERATE_FILE = codegen.generate_file
+
+
+def generated(law_path: Path) -> codegen.GeneratedLaw:
+    """codegen.generate_file, once per artifact (packing a real law takes seconds)."""
+    key = str(law_path)
+    if key not in _GEN:
+        _GEN[key] = _GENERATE_FILE(law_path)
+    return _GEN[key]
 
 
 @pytest.fixture(scope="module")
@@ -139,13 +150,15 @@ def test_road_law_carries_its_own_controller_constants_and_layer_0(road, road_la
 
 
 def test_road_tables_are_current_and_the_library_is_that_law(road, road_law, road_fw):
-    gen = codegen.generate(road_law)
+    gen = generated(road.law_path)
     assert gen.is_current(road.generated_dir), f"run brakehil codegen --road {road.name}"
     assert road_fw.info["n_regions"] == road_law.n_regions
     assert "#define ENMPC_ZERO_MOVE (1)" in gen.header
 
 
-def test_every_road_and_all_roads_together_are_within_the_table_budget():
+def test_every_road_and_all_roads_together_are_within_the_table_budget(monkeypatch):
+    """What brakehil law roads reports (its exit status 1 when a budget is exceeded)."""
+    monkeypatch.setattr(codegen, "generate_file", generated)
     info = road_figures()
     assert {r["road"] for r in info["roads"]} == {r.name for r in roads.synthesised()}
     for r in info["roads"]:
@@ -165,7 +178,7 @@ def test_road_c_law_against_the_nlp_at_a_handful_of_points(road, road_law, road_
     from ecu.ocp import Ocp
 
     ev = validation.LawEvaluator(road_law, "c", road.lib_path)
-    res = validation.validate(road_law, local.LocalModel(Ocp(cfg)), samples=24, seed=5, evaluator=ev)
+    res = validation.validate(road_law, local.LocalModel(Ocp(cfg)), samples=60, seed=5, evaluator=ev)
     assert res.nlp_failures == 0 and res.no_output == 0
     assert res.nuisance_points == 0 and res.missed_interventions == 0
     assert res.within_tolerance_fraction >= 0.9, res
