@@ -3,10 +3,10 @@
 # Parameters x_p = [e_psidot (rad/s), alpha_R (rad), v (m/s), delta (rad, road wheel)], SI.
 
 # The envelope of the friction-scheduled implicit NMPC (brakehil --controller implicit_adaptive)
-# in-process, SWD 3A-6.5A (A = 24.6 deg) both directions at mu 0.3, 0.5 and 0.7, over the ticks
-# at which this road's level was selected and the ESC acted: |e| <= 0.444 rad/s, |alpha_R| <= 0.235 rad, v >= 10.4 m/s, |delta| <= 0.176 rad.
-# The box covers it with a margin; outside it the law is evaluated at the nearest point of the
-# box (clamped and flagged).
+# in-process, SWD 3A-6.5A (A = 24.6 deg) both directions at mu 0.3, 0.5 and 0.7, over the ticks at
+# which this road's level was selected and the ESC acted: |e| <= 0.444 rad/s, |alpha_R| <= 0.235
+# rad, v >= 10.4 m/s, |delta| <= 0.176 rad. The box covers it with a margin; outside it the law is
+# evaluated at the nearest point of the box (clamped and flagged).
 box:
   e_max_radps: 0.5
   alpha_r_max_rad: 0.25

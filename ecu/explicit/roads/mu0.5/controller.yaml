@@ -1,6 +1,6 @@
 # Controller settings on a road of friction mu = 0.5 (ecu.friction.config_for_friction of
-# ecu/controller.yaml: the tyre peaks and ay_max scaled by mu; tests/ecu/test_friction_roads.py
-# checks that this file is exactly that). Everything else is the dry road's.
+# ecu/controller.yaml: the tyre peaks and ay_max scaled by mu; tests/firmware/test_fw_roads.py
+# checks that this file is that, to rounding). Everything else is the dry road's.
 # ECU stability controller: prediction model (seed Section 2), references and OCP (Section 3).
 # The ECU's own copy of the vehicle data; the plant has its own file and is not read here.
 # Units SI unless the key says otherwise (_deg, _dps: degrees; _bar: bar).
