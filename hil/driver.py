@@ -22,7 +22,7 @@ decision acts, takes the path's curvature a preview ahead of that point and corr
 the lateral and course errors there (:meth:`PathFollower.target`), steers that
 curvature with the car's understeer compensated (``delta = (L + K_us v^2) kappa``),
 updates every ``update_s`` and acts ``reaction_s`` later (a delay line), with a
-steering-rate limit.
+steering-rate limit and the steering lock.
 Everything is deterministic: the noise comes from a seeded generator.
 """
 
@@ -204,11 +204,12 @@ class PathFollowerSettings:
     prediction_s: float = 0.1  # on top of the reaction time: the steering and tyre lag the driver expects
     update_s: float = 0.01
     max_rate_radps: float = math.radians(800.0)
+    lock_rad: float = math.radians(540.0)  # the steering wheel's lock (1.5 turns each way)
 
 
 class _ReactingSteer:
     """A driver's steering: a decision (``target``) every ``update_s`` that acts ``reaction_s``
-    later, followed at the steering-rate limit."""
+    later, followed at the steering-rate limit up to the steering lock."""
 
     settings: PathFollowerSettings
     _delay: _DelayLine
@@ -221,7 +222,8 @@ class _ReactingSteer:
         if self._delay.due(m.t_s):
             goal = self._delay.push(m.t_s, self.target(m))
             step = self.settings.max_rate_radps * self.settings.update_s
-            self._swa += min(max(goal - self._swa, -step), step)
+            lock = self.settings.lock_rad
+            self._swa = min(max(self._swa + min(max(goal - self._swa, -step), step), -lock), lock)
         return self._swa
 
 

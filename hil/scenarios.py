@@ -43,6 +43,7 @@ import numpy as np
 import yaml
 from scipy import sparse
 from scipy.optimize import linprog
+from scipy.signal import butter, sosfiltfilt
 
 from dbc import control
 from dbc.bus import open_bus
@@ -160,6 +161,7 @@ class DriverSpec:
     bandwidth_radps: float = field(default=3.0, metadata={"gt": 0.0, "le": 30.0, "unit": "rad/s"})
     damping: float = field(default=1.3, metadata={"gt": 0.0, "le": 5.0, "unit": "-"})
     max_rate_dps: float = field(default=800.0, metadata={"gt": 0.0, "le": 3000.0, "unit": "deg/s"})
+    lock_deg: float = field(default=540.0, metadata={"gt": 0.0, "le": 1080.0, "unit": "deg"})
     # given: the optimal-preview driver (hil.driver.PreviewSteer) at these instants after its reaction
     preview_times_s: tuple[float, ...] = ()
 
@@ -179,6 +181,7 @@ class DriverSpec:
             bandwidth_radps=self.bandwidth_radps,
             damping=self.damping,
             max_rate_radps=math.radians(self.max_rate_dps),
+            lock_rad=math.radians(self.lock_deg),
         )
 
 
@@ -429,6 +432,10 @@ KNOWN_METRICS: dict[str, tuple[str, ...]] = {
         "yaw_rate_ratio_1s",
         "beta_1s_deg",
         "lateral_deviation_1s_m",
+        "decel_1s_g",
+        "swa_rate_rms_dps",
+        "swa_osc_rms_deg",
+        "swa_held_deg",
         "stopping_distance_m",
     ),
     "split_mu_braking": (
@@ -437,6 +444,8 @@ KNOWN_METRICS: dict[str, tuple[str, ...]] = {
         "max_lateral_deviation_m",
         "max_swa_deg",
         "swa_rms_deg",
+        "swa_rate_rms_dps",
+        "swa_osc_rms_deg",
     ),
     "straight_noise": ("swa_rms_deg", "final_lateral_offset_m"),
 }
@@ -830,6 +839,27 @@ def _window(ts: Timeseries, t0: float, t1: float) -> np.ndarray:
     return (ts.t_s >= t0) & (ts.t_s <= t1)
 
 
+STEERING_OSC_HZ = 1.0  # a driver's corrections on a circle or a straight lie below this
+
+
+def steering_metrics(ts: Timeseries, window: np.ndarray) -> dict[str, float | None]:
+    """How calmly the driver steered over ``window`` (a mask of the record): the RMS of the
+    steering-wheel rate (deg/s) and the RMS of the steering-wheel angle's content above
+    ``STEERING_OSC_HZ`` (deg; a 2nd-order Butterworth high-pass run forward and backward): an
+    oscillating driver has both large, a driver holding a circle or a lane has both small."""
+    t, swa = ts.t_s[window], np.degrees(ts.swa_rad[window])
+    if t.size < 32:
+        return {"swa_rate_rms_dps": None, "swa_osc_rms_deg": None}
+    rate = np.gradient(swa, t)
+    fs = 1.0 / float(np.median(np.diff(t)))
+    sos = butter(2, STEERING_OSC_HZ, btype="highpass", fs=fs, output="sos")
+    osc = sosfiltfilt(sos, swa - np.polyval(np.polyfit(t - t[0], swa, 1), t - t[0]))
+    return {
+        "swa_rate_rms_dps": float(np.sqrt(np.mean(rate**2))),
+        "swa_osc_rms_deg": float(np.sqrt(np.mean(osc**2))),
+    }
+
+
 def _run_swd(ctx: _Context) -> Outcome:
     p: SwdParams = ctx.manoeuvre.params
     test = ctx.test
@@ -1143,12 +1173,19 @@ def _run_brake_in_turn(ctx: _Context) -> Outcome:
     i_1 = int(np.searchsorted(ts.t_s, t_b + 1.0))
     lat = path.lateral_errors(ts.x_m[i_1 : i_1 + 1], ts.y_m[i_1 : i_1 + 1]) if i_1 < len(ts) else [math.nan]
     before = _window(ts, t_b - 1.0, t_b)
+    v = np.hypot(ts.vx_mps, ts.vy_mps)
+    v_b, v_1 = float(np.interp(t_b, ts.t_s, v)), float(np.interp(t_b + 1.0, ts.t_s, v))
+    held = ts.t_s >= t_b + 0.05
     return ts, {
         "ay_target_g": ay_g,
         "ay_before_g": float(np.mean(ts.ay_mps2[before]) / G_MPS2),
         "yaw_rate_ratio_1s": r_1 / r_b if abs(r_b) > 1e-3 else None,
         "beta_1s_deg": math.degrees(float(np.interp(t_b + 1.0, ts.t_s, ts.beta_rad))),
         "lateral_deviation_1s_m": float(lat[0]),
+        "decel_1s_g": (v_b - v_1) / G_MPS2 if i_1 < len(ts) else None,
+        # the circle's second half, before the brake: the driver holds it without oscillating
+        **steering_metrics(ts, _window(ts, 0.5 * t_b, t_b)),
+        "swa_held_deg": float(np.degrees(np.ptp(ts.swa_rad[held]))) if np.any(held) else None,
         "stopping_distance_m": float(np.sum(seg)) if stopped else None,
     }, {"path": (path.x.tolist(), path.y.tolist())}
 
@@ -1174,6 +1211,8 @@ def _run_split_mu(ctx: _Context) -> Outcome:
         "max_lateral_deviation_m": float(np.max(np.abs(ts.y_m))),
         "max_swa_deg": float(np.degrees(np.max(np.abs(swa)))),
         "swa_rms_deg": float(np.degrees(np.sqrt(np.mean(swa**2)))),
+        # while braking above 5 m/s: the driver counter-steers the split brakes without oscillating
+        **steering_metrics(ts, (ts.t_s >= p.lead_s) & (np.hypot(ts.vx_mps, ts.vy_mps) > 5.0)),
     }, {"path": ([0.0, float(np.max(ts.x_m))], [0.0, 0.0])}
 
 

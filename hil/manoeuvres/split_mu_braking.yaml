@@ -1,5 +1,7 @@
 # Straight-line braking on split friction (1.0 left, 0.2 right, as shares of the run's mu) from 80 km/h,
-# a driver brake step (amplitude, bar) on every caliper, the driver holding the lane (path follower).
+# a driver brake step (amplitude, bar) on every caliper, the driver holding the lane (the optimal-
+# preview driver, hil.driver.PreviewSteer: reaction 0.1 s, the path 0.1/0.2/0.3 s after it; its
+# counter-steering effort in swa_rms_deg, swa_rate_rms_dps and swa_osc_rms_deg, above 5 m/s).
 # Measured WITHOUT ABS: neither the ECU (a yaw-stability controller, no wheel-slip control) nor the
 # plant has one, and the driver does not modulate the pedal, so the 60 bar step locks the wheels of
 # the low-friction side (the high side's keep rolling at 60 bar). The metrics are those of a car without ABS, with the ESC's
@@ -18,6 +20,9 @@ params:
   lead_s: 1.0
   ramp_s: 0.2
   max_s: 12.0
+driver:
+  reaction_s: 0.1
+  preview_times_s: [0.1, 0.2, 0.3]
 key_metric: max_heading_deg
 criteria:
   - {metric: max_heading_deg, le: 10.0}

@@ -146,3 +146,42 @@ def test_double_lane_change_passive_clears_at_60_and_reports_its_highest_clean_s
     clean, hit = r.metrics["max_clean_entry_kph"], r.metrics["min_hit_entry_kph"]
     assert clean is not None and hit is not None
     assert clean >= 60.0 and hit - clean == 2.0
+
+
+def test_brake_in_turn_circle_is_held_without_oscillation_and_the_passive_car_follows_iso_7975() -> None:
+    """ISO 7975 on dry road, passive car, 50 bar (~0.35 g): the preview driver holds the 0.5 g circle
+    at 80 km/h without oscillating (steering-rate RMS and the angle's content above 1 Hz, over the
+    circle's second half), the wheel is held from brake onset, and 1 s after it the car has slowed
+    by about the brake level and stays stable: little sideslip and a yaw rate between the one of
+    its speed on the same circle and 1.5 times the initial one (braking shifts load to the front
+    axle: the car turns in). The same manoeuvre driven by the path follower oscillates, and the
+    metrics and the verdict show it."""
+    m = scenarios.library()["brake_in_turn"]
+    spec = RunSpec(m.name, 1.0, "passive", 80.0, 50.0, "bar")
+    r = run_scenario(m, spec)
+    got = r.metrics
+    assert r.passed, r.why
+    assert got["ay_before_g"] == pytest.approx(0.5, abs=0.015)
+    assert (got["swa_rate_rms_dps"] or 99.0) < 15.0  # the path follower's: 605 deg/s
+    assert (got["swa_osc_rms_deg"] or 99.0) < 0.5  # the path follower's: 38 deg
+    assert got["swa_held_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert 0.25 < (got["decel_1s_g"] or 0.0) < 0.45
+    assert abs(got["beta_1s_deg"] or 99.0) < 3.0
+    v1_over_v0 = 1.0 - (got["decel_1s_g"] or 0.0) * 9.81 / (80.0 / 3.6)
+    assert v1_over_v0 < (got["yaw_rate_ratio_1s"] or 0.0) < 1.5
+    follower = replace(m, header=replace(m.header, driver=replace(m.header.driver, preview_times_s=())))
+    old = run_scenario(follower, spec)
+    assert (old.metrics["swa_rate_rms_dps"] or 0.0) > 100.0
+    assert (old.metrics["swa_osc_rms_deg"] or 0.0) > 5.0
+    assert not old.passed and any("swa_rate_rms_dps" in w for w in old.why)
+
+
+def test_split_mu_driver_counter_steers_without_oscillating() -> None:
+    """Split-mu braking (no ABS), passive car: the preview driver counter-steers the yaw moment and
+    holds the lane without a steering oscillation while the car brakes above 5 m/s."""
+    m = scenarios.library()["split_mu_braking"]
+    r = run_scenario(m, RunSpec(m.name, 1.0, "passive", 80.0, 60.0, "bar"))
+    assert r.passed, r.why
+    assert (r.metrics["swa_osc_rms_deg"] or 99.0) < 3.0  # the path follower's: 38 deg
+    assert (r.metrics["swa_rate_rms_dps"] or 99.0) < 50.0  # the path follower's: 517 deg/s
+    assert (r.metrics["max_lateral_deviation_m"] or 99.0) < 0.3
