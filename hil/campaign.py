@@ -13,10 +13,12 @@ among the controllers (marked ``reference_only``).
 is kept there with its spec and the hash of its manoeuvre file and settings; a run whose
 file no longer matches runs again), on ``workers`` local processes (1: in this process)
 or on the Dask scheduler at ``scheduler`` (``"local:N"``: a LocalCluster of N worker
-processes), prints a line per finished run (flushed), then judges the relative criteria
-against the implicit run of the same cell and writes ``DIR/summary.json`` and the report
-(:mod:`hil.campaign_report`). Every run builds its own plant and controller and its noise
-comes from its manoeuvre's seed, so the results do not depend on the workers. With a
+processes), the most expensive runs first (:func:`longest_first`), prints a line per
+finished run (flushed), then judges the relative criteria against the implicit run of the
+same cell and writes ``DIR/summary.json`` and the report (:mod:`hil.campaign_report`).
+Every run builds its own plant and controller (the explicit law's block is loaded once
+per process and reset before every run) and its noise comes from its manoeuvre's seed,
+so the results do not depend on the workers or the order. With a
 ``bus`` every run is a lockstep run with the ECU as its own process on that bus
 (:class:`hil.scenarios.DrivenBusLoop`; its recording in ``DIR/bus/<id>/``); a finished
 run is kept only when it ran on the same transport.
@@ -49,6 +51,7 @@ from hil.scenarios import (
     RunSpec,
     ScenarioResult,
     judge_relative,
+    planned_drive_s,
     resolve,
     run_scenario,
 )
@@ -142,6 +145,24 @@ def load_matrix(path: Path) -> Matrix:
     return settings.load(Matrix, path)
 
 
+# CPU time per simulated second relative to the passive car's (the plant's share): the controllers'
+# per-tick cost; an unknown name counts as an online NMPC
+CONTROLLER_COST = {"passive": 1.0, "explicit": 1.2, "implicit": 2.2}
+
+
+def expected_cost(run: PlannedRun) -> float:
+    """A run's expected CPU time in units of a passive second: simulated seconds
+    (:func:`hil.scenarios.planned_drive_s`) times its controller's ``CONTROLLER_COST``."""
+    seconds = planned_drive_s(run.manoeuvre, run.spec.speed_kph)
+    return seconds * CONTROLLER_COST.get(run.spec.controller, 2.2)
+
+
+def longest_first(runs: list[PlannedRun]) -> list[PlannedRun]:
+    """The runs in the order they are started: the most expensive first (the workers then finish
+    together), ties in plan order."""
+    return sorted(runs, key=lambda r: -expected_cost(r))
+
+
 def _run_hash(run: PlannedRun) -> str:
     return run.manoeuvre.text_hash
 
@@ -154,8 +175,10 @@ def run_one(
     out_dir: Path | None = None,
 ) -> dict[str, Any]:
     """Execute one run (in whatever process) and return its record: the summary entry, the
-    CSV of its time series and, optionally, its figure (PNG, base64). Over ``bus``, the
+    CSV of its time series, optionally its figure (PNG, base64), and the CPU time and process
+    that made them (``task_cpu_s``, ``worker_pid``; outside the entry). Over ``bus``, the
     run's bus.log and the ECU's stderr and traces go to ``out_dir/bus/<id>/``."""
+    cpu0 = time.process_time()
     record_dir = None if bus is None or out_dir is None else out_dir / "bus" / spec.run_id
     result = run_scenario(manoeuvre, spec, bus=bus, record_dir=record_dir)
     buf = io.StringIO()
@@ -172,6 +195,9 @@ def run_one(
         from hil.campaign_report import run_figure
 
         record["figure_png"] = base64.b64encode(run_figure(result)).decode()
+    # where and at what cost it ran (the run, its CSV and figure): not part of its results
+    record["task_cpu_s"] = time.process_time() - cpu0
+    record["worker_pid"] = os.getpid()
     return record
 
 
@@ -230,8 +256,9 @@ def _executor(
         client.run(_prepare)
 
         def dask_map(runs: list[PlannedRun]) -> Iterator[dict]:
-            futures = [
-                client.submit(run_one, r.spec, r.manoeuvre, True, bus, out_dir, pure=False) for r in runs
+            futures = [  # the first submitted, the first started
+                client.submit(run_one, r.spec, r.manoeuvre, True, bus, out_dir, pure=False, priority=-k)
+                for k, r in enumerate(runs)
             ]
             for fut in dask_completed(futures):
                 yield fut.result()
@@ -349,7 +376,7 @@ def run_campaign(
     if todo:
         run_map, name, close = _executor(workers, scheduler, bus, out_dir)
         try:
-            for k, rec in enumerate(run_map(todo), start=1):
+            for k, rec in enumerate(run_map(longest_first(todo)), start=1):
                 _store(out_dir, rec)
                 records[rec["entry"]["id"]] = rec
                 cpu += float(rec["entry"].get("cpu_s") or 0.0)

@@ -50,6 +50,7 @@ from dbc.bus import open_bus
 from dbc.secoc import SecOC
 from ecu.config import DEFAULT_PATH as CONTROLLER_CONFIG
 from ecu.config import ControllerConfig
+from ecu.interface import Controller
 from hil import controllers, settings
 from hil.closedloop import InProcessLoop, StopCondition, Timeseries, timeseries_from_traces
 from hil.driver import (
@@ -557,6 +558,25 @@ def plant_params_for(base: PlantParams, manoeuvre: Manoeuvre, mu: float) -> Plan
 _BASE: dict[str, Any] = {}
 
 
+# Controllers whose construction costs more than a run's share: the explicit law is loaded, checked
+# and hashed (about a second of CPU), the C library opened. One per process, reset before every run
+# (its state is the C firmware's, which ``reset`` re-initialises in full).
+REUSED_CONTROLLERS = frozenset({"explicit"})
+_CONTROLLERS: dict[str, Controller] = {}
+
+
+def _controller(name: str) -> Controller:
+    """The controller block of a run: a fresh one, or this process's one reset for the names of
+    ``REUSED_CONTROLLERS``."""
+    if name not in REUSED_CONTROLLERS:
+        return controllers.make_controller(name)
+    block = _CONTROLLERS.get(name)
+    if block is None:
+        block = _CONTROLLERS[name] = controllers.make_controller(name)
+    block.reset()
+    return block
+
+
 def _defaults() -> tuple[PlantParams, TestSettings, ControllerConfig]:
     if not _BASE:
         _BASE["plant"] = settings.load(PlantParams, PLANT_PATH)
@@ -708,9 +728,8 @@ def run_scenario(
     bound = controllers.yaw_rate_error_bound_radps(spec.controller)
     loop: InProcessLoop | DrivenBusLoop
     if bus is None:
-        loop = InProcessLoop(
-            params, controllers.make_controller(spec.controller), test.closed_loop, yaw_rate_bound_radps=bound
-        )
+        block = _controller(spec.controller)
+        loop = InProcessLoop(params, block, test.closed_loop, yaw_rate_bound_radps=bound)
         tick_s, transport = loop.ecu.controller.period_s, "in-process"
     else:
         where = record_dir if record_dir is not None else Path(tempfile.mkdtemp(prefix="brakehil-scenario-"))
@@ -1251,6 +1270,32 @@ RUNNERS: dict[str, Callable[[_Context], Outcome]] = {
     "split_mu_braking": _run_split_mu,
     "straight_noise": _run_straight_noise,
 }
+
+
+def planned_drive_s(manoeuvre: Manoeuvre, speed_kph: float) -> float:
+    """About how many seconds of driving a run of ``manoeuvre`` at ``speed_kph`` simulates (the
+    campaign starts the longest runs first; an estimate from the kind's parameters, not a result)."""
+    p, v = manoeuvre.params, max(speed_kph / 3.6, 1.0)
+    test = _defaults()[1]
+    kind = manoeuvre.header.kind
+    if kind == "swd":
+        return swd_profile(test.swd, test.criteria, p.a_deg, p.direction).duration_s
+    if kind == "sis":
+        return sis_profile(test.sis, p.direction).duration_s
+    if kind == "steady_state":
+        return float(p.lead_s + p.ramp_s + p.settle_s + p.hold_s)
+    if kind == "step_steer":
+        return float(p.lead_s + 0.2 + p.after_s)
+    if kind == "sine":
+        return float(p.lead_s + 1.0 / p.frequency_hz + p.tail_s)
+    if kind == "cone_track":
+        length = p.lead_m + (61.0 if p.track == "iso3888_2" else p.cone_spacing_m * (p.cones - 1)) + 30.0
+        return float((1 + p.search_steps) * length / v)
+    if kind == "brake_in_turn":
+        return float(p.settle_s + p.after_s)
+    if kind == "split_mu_braking":
+        return float(min(p.lead_s + v / (0.3 * G_MPS2), p.max_s))
+    return float(getattr(p, "duration_s", 10.0))
 
 
 def result_json(result: ScenarioResult) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -48,8 +49,11 @@ def test_bad_amplitude_item(bad: str) -> None:
         parse_amplitude_items([bad])
 
 
-def _tiny_runs(tiny: Manoeuvre, mus: list[float]) -> list[PlannedRun]:
-    return [PlannedRun(RunSpec("tiny", m, "passive", 60.0, 2.0, "degrms"), tiny) for m in mus]
+def _tiny_runs(
+    tiny: Manoeuvre, mus: list[float], controllers: tuple[str, ...] = ("passive",), rms_deg: float = 2.0
+) -> list[PlannedRun]:
+    specs = [RunSpec("tiny", m, c, 60.0, rms_deg, "degrms") for m in mus for c in controllers]
+    return [PlannedRun(spec, tiny) for spec in specs]
 
 
 def test_resume_runs_only_what_is_missing(tmp_path: Path, tiny: Manoeuvre) -> None:
@@ -71,14 +75,37 @@ def test_resume_runs_only_what_is_missing(tmp_path: Path, tiny: Manoeuvre) -> No
 
 
 def test_same_results_at_one_and_two_workers(tmp_path: Path, tiny: Manoeuvre) -> None:
-    runs = _tiny_runs(tiny, [1.0, 0.6, 0.3])
+    """The same entries and records in one process (the explicit block reused from run to run,
+    each run after one that braked) as on two worker processes (other runs before each)."""
+    runs = _tiny_runs(tiny, [1.0, 0.6, 0.3]) + _tiny_runs(tiny, [1.0, 0.6, 0.3], ("explicit",), 20.0)
     one = run_campaign(runs, tmp_path / "one", workers=1, stream=io.StringIO(), report=False)
     two = run_campaign(runs, tmp_path / "two", workers=2, stream=io.StringIO(), report=True)
     assert _stable(one.entries) == _stable(two.entries)
+    assert all(e["brake_time_s"] > 0.0 for e in one.entries if e["controller"] == "explicit")
+    pids = {json.loads((tmp_path / "two" / "runs" / f"{r.spec.run_id}.json").read_text())["worker_pid"]
+            for r in runs}
+    assert len(pids) == 2 and os.getpid() not in pids
+    for r in runs:
+        name = f"{r.spec.run_id}.csv"
+        assert _signals(tmp_path / "one" / "runs" / name) == _signals(tmp_path / "two" / "runs" / name)
     assert (tmp_path / "two" / "report.html").exists()
     assert (tmp_path / "two" / "plots" / f"{runs[0].spec.run_id}.png").exists()
-    name = f"{runs[2].spec.run_id}.csv"
-    assert _signals(tmp_path / "one" / "runs" / name) == _signals(tmp_path / "two" / "runs" / name)
+
+
+def test_longest_runs_start_first() -> None:
+    """The double lane change (a bisection: five drives) first, the implicit NMPC's runs before the
+    explicit's and the passive's of the same manoeuvre; ties in plan order."""
+    lib = scenarios.library()
+    runs = plan([lib["step_steer"], lib["double_lane_change"], lib["straight_noise"]], mu=[1.0, 0.5],
+                controllers=["passive", "explicit", "implicit"])
+    order = campaign.longest_first(runs)
+    assert sorted(r.spec.run_id for r in order) == sorted(r.spec.run_id for r in runs)
+    assert [r.spec.scenario for r in order[:6]] == ["double_lane_change"] * 6
+    assert [r.spec.controller for r in order[:3]] == ["implicit", "implicit", "explicit"]
+    costs = [campaign.expected_cost(r) for r in order]
+    assert costs == sorted(costs, reverse=True)
+    step = [r for r in order if r.spec.scenario == "step_steer" and r.spec.controller == "passive"]
+    assert [r.spec.mu for r in step] == [1.0, 0.5]
 
 
 def _signals(path: Path) -> list[list[str]]:
