@@ -33,11 +33,12 @@ import math
 import os
 import re
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
+from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -275,7 +276,7 @@ def _executor(
             "in this process",
             lambda: None,
         )
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context(_start_method()))
 
     def pool_map(runs: list[PlannedRun]) -> Iterator[dict]:
         futures = [pool.submit(run_one, r.spec, r.manoeuvre, True, bus, out_dir) for r in runs]
@@ -283,6 +284,17 @@ def _executor(
             yield fut.result()
 
     return pool_map, f"{workers} local processes", lambda: pool.shutdown(cancel_futures=True)
+
+
+def _start_method() -> str:
+    """``fork`` where it is safe (a POSIX system, this process without other threads): the workers
+    start with the harness, the controllers' modules and matplotlib already imported here (a
+    spawned worker imports them again, seconds of CPU each); else ``spawn``."""
+    if "fork" not in get_all_start_methods() or threading.active_count() > 1:
+        return "spawn"
+    import hil.campaign_report  # noqa: F401  (the figures' matplotlib, imported once for every worker)
+
+    return "fork"
 
 
 def _load_finished(out_dir: Path, run: PlannedRun, bus: BusOption | None) -> dict[str, Any] | None:

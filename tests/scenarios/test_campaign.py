@@ -74,9 +74,16 @@ def test_resume_runs_only_what_is_missing(tmp_path: Path, tiny: Manoeuvre) -> No
     assert summary["pass_rates"]["tiny"]["runs"] == 2
 
 
-def test_same_results_at_one_and_two_workers(tmp_path: Path, tiny: Manoeuvre) -> None:
+@pytest.mark.parametrize("method", ["fork", "spawn"])
+def test_same_results_at_one_and_two_workers(
+    tmp_path: Path, tiny: Manoeuvre, method: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The same entries and records in one process (the explicit block reused from run to run,
-    each run after one that braked) as on two worker processes (other runs before each)."""
+    each run after one that braked) as on two worker processes (other runs before each), forked
+    from this process (this process's modules, its reused blocks) or spawned."""
+    if method == "fork" and campaign._start_method() != "fork":
+        pytest.skip("fork is not safe here (threads in this process, or not a POSIX system)")
+    monkeypatch.setattr(campaign, "_start_method", lambda: method)
     runs = _tiny_runs(tiny, [1.0, 0.6, 0.3]) + _tiny_runs(tiny, [1.0, 0.6, 0.3], ("explicit",), 20.0)
     one = run_campaign(runs, tmp_path / "one", workers=1, stream=io.StringIO(), report=False)
     two = run_campaign(runs, tmp_path / "two", workers=2, stream=io.StringIO(), report=True)
