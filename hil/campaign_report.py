@@ -1,5 +1,6 @@
 """The campaign report: ``DIR/report.html`` with the pass/fail heat map, the ESC-on minus passive
-differences, the table of failures and every run's figure (``DIR/plots/<id>.png``).
+differences (the key metric's map, and a table of the common metrics per cell), the table of
+failures and every run's figure (``DIR/plots/<id>.png``).
 
 Heat map rows are the conditions of a manoeuvre (scenario, speed, amplitude), columns the
 friction levels x controllers; a cell is green when the run passed, red when it failed,
@@ -27,9 +28,10 @@ from hil.scenarios import ScenarioResult
 
 
 def run_figure(result: ScenarioResult) -> bytes:
-    """Four panels of one run (path, yaw rate, sideslip, pressures) as PNG bytes."""
+    """Six panels of one run (path, yaw rate, sideslip, pressures, steering-wheel angle, speed) as
+    PNG bytes."""
     ts, extra = result.timeseries, result.extra
-    fig, ax = plt.subplots(2, 2, figsize=(10, 6.5))
+    fig, ax = plt.subplots(3, 2, figsize=(10, 9))
     a = ax[0, 0]
     if "path" in extra:
         a.plot(extra["path"][0], extra["path"][1], color="0.6", lw=1, label="path")
@@ -56,6 +58,12 @@ def run_figure(result: ScenarioResult) -> bytes:
         a.plot(ts.t_s, ts.p_req_bar[:, i], color=f"C{i}", ls=":", lw=1)
     a.set(xlabel="t (s)", ylabel="bar", title="caliper pressures (dotted: ESC request)")
     a.legend(fontsize=7, ncol=2)
+    a = ax[2, 0]
+    a.plot(ts.t_s, np.degrees(ts.swa_rad), color="C4")
+    a.set(xlabel="t (s)", ylabel="deg", title="steering-wheel angle (driver or robot)")
+    a = ax[2, 1]
+    a.plot(ts.t_s, 3.6 * np.hypot(ts.vx_mps, ts.vy_mps), color="C5")
+    a.set(xlabel="t (s)", ylabel="km/h", title="speed")
     s = result.spec
     fig.suptitle(f"{s.run_id}: {'pass' if result.passed else 'FAIL ' + '; '.join(result.why)}", fontsize=9)
     fig.tight_layout()
@@ -129,6 +137,49 @@ def heat_maps(summary: dict[str, Any], out_dir: Path) -> list[str]:
     return names
 
 
+# the common metrics compared per cell between each ESC controller and the passive car
+DIFFERENCE_METRICS = ("max_beta_deg", "max_yaw_rate_error_dps", "speed_loss_kph", "brake_time_s")
+
+
+def difference_rows(summary: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per cell (conditions, friction) and ESC controller with a passive run of the same cell: both
+    verdicts and, for ``DIFFERENCE_METRICS`` and the key metric, the ESC run's value, the passive
+    car's and their difference (ESC minus passive)."""
+    runs = summary["runs"]
+    passive = {(_row_label(e), e["mu"]): e for e in runs if e["controller"] == "passive"}
+    out = []
+    for e in runs:
+        p = passive.get((_row_label(e), e["mu"]))
+        if e["controller"] == "passive" or p is None:
+            continue
+        key = summary["key_metrics"][e["scenario"]]
+        metrics = [*DIFFERENCE_METRICS, *([key] if key not in DIFFERENCE_METRICS else [])]
+        out.append({
+            "row": _row_label(e), "mu": e["mu"], "controller": e["controller"],
+            "pass": e["pass"], "passive_pass": p["pass"],
+            "values": {k: (_num(e.get(k)), _num(p.get(k)), _num(e.get(k)) - _num(p.get(k))) for k in metrics},
+        })
+    return out
+
+
+def _difference_html(rows: list[dict[str, Any]]) -> list[str]:
+    h = ["<h2>ESC on vs passive, per cell</h2><p>Each cell: the ESC run's value / the passive car's "
+         "(difference, ESC minus passive); verdicts ESC / passive.</p>"]
+    h.append("<table border=1 cellpadding=3><tr><th>conditions</th><th>mu</th><th>controller</th>"
+             "<th>verdict</th><th>metrics</th></tr>")
+    for r in rows:
+        verdict = f"{'pass' if r['pass'] else 'FAIL'} / {'pass' if r['passive_pass'] else 'FAIL'}"
+        cells = "; ".join(
+            f"{html.escape(k)} {v:.3g} / {q:.3g} ({d:+.3g})" for k, (v, q, d) in r["values"].items()
+        )
+        h.append(
+            f"<tr><td>{html.escape(r['row'])}</td><td>{r['mu']:g}</td><td>{html.escape(r['controller'])}</td>"
+            f"<td>{verdict}</td><td>{cells}</td></tr>"
+        )
+    h.append("</table>")
+    return h
+
+
 def failure_table(summary: dict[str, Any]) -> list[tuple[str, str]]:
     """(run id, why) of every failed run, in the campaign's order."""
     return [(e["id"], "; ".join(e["why"])) for e in summary["runs"] if not e["pass"]]
@@ -136,7 +187,7 @@ def failure_table(summary: dict[str, Any]) -> list[tuple[str, str]]:
 
 def write_report(summary: dict[str, Any], out_dir: Path, extras: dict[str, Any]) -> Path:
     """``out_dir/report.html`` (heat maps, the transport, the manoeuvres' descriptions, pass rates,
-    failures, per-run figures)."""
+    the ESC-on vs passive table, failures, per-run figures)."""
     maps = heat_maps(summary, out_dir)
     h = ["<html><head><meta charset='utf-8'><title>brakehil campaign</title></head><body>"]
     h.append("<h1>brakehil campaign</h1>")
@@ -164,7 +215,9 @@ def write_report(summary: dict[str, Any], out_dir: Path, extras: dict[str, Any])
             for c in ctrls
         )
         h.append(f"<tr><td>{html.escape(name)}</td><td>{s['pass_rate']:.2f}</td>{cells}</tr>")
-    h.append("</table><h2>Failures</h2><table border=1 cellpadding=3><tr><th>run</th><th>why</th></tr>")
+    h.append("</table>")
+    h += _difference_html(difference_rows(summary))
+    h.append("<h2>Failures</h2><table border=1 cellpadding=3><tr><th>run</th><th>why</th></tr>")
     for rid, why in failure_table(summary):
         link = f"<a href='plots/{html.escape(rid)}.png'>{html.escape(rid)}</a>"
         h.append(f"<tr><td>{link}</td><td>{html.escape(why)}</td></tr>")

@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from ecu.interface import BrakeRequest, SensorData
-from hil import campaign, scenarios
+from hil import campaign, campaign_report, scenarios
 from hil.campaign import CampaignError, PlannedRun, parse_amplitude_items, plan, run_campaign
 from hil.scenarios import Manoeuvre, RunSpec, judge_relative, run_scenario
 
@@ -84,7 +84,7 @@ def test_same_results_at_one_and_two_workers(
     if method == "fork" and campaign._start_method() != "fork":
         pytest.skip("fork is not safe here (threads in this process, or not a POSIX system)")
     monkeypatch.setattr(campaign, "_start_method", lambda: method)
-    runs = _tiny_runs(tiny, [1.0, 0.6, 0.3]) + _tiny_runs(tiny, [1.0, 0.6, 0.3], ("explicit",), 20.0)
+    runs = _tiny_runs(tiny, [1.0, 0.6, 0.3], ("passive", "explicit"), 20.0)
     one = run_campaign(runs, tmp_path / "one", workers=1, stream=io.StringIO(), report=False)
     two = run_campaign(runs, tmp_path / "two", workers=2, stream=io.StringIO(), report=True)
     assert _stable(one.entries) == _stable(two.entries)
@@ -95,8 +95,29 @@ def test_same_results_at_one_and_two_workers(
     for r in runs:
         name = f"{r.spec.run_id}.csv"
         assert _signals(tmp_path / "one" / "runs" / name) == _signals(tmp_path / "two" / "runs" / name)
-    assert (tmp_path / "two" / "report.html").exists()
-    assert (tmp_path / "two" / "plots" / f"{runs[0].spec.run_id}.png").exists()
+    _check_report(tmp_path / "two", runs)
+
+
+def _check_report(out: Path, runs: list[PlannedRun]) -> None:
+    """report.html: both heat maps, the per-scenario pass rates, the ESC-on vs passive table (one
+    row per ESC run with a passive run in its cell, differences ESC minus passive) and every run's
+    figure."""
+    page = (out / "report.html").read_text()
+    for name in ("heatmap.png", "difference.png"):
+        assert f"<img src='{name}'>" in page and (out / name).stat().st_size > 1000
+    assert "<h2>Pass rates</h2>" in page
+    for r in runs:
+        assert f"<img src='plots/{r.spec.run_id}.png'" in page
+        assert (out / "plots" / f"{r.spec.run_id}.png").stat().st_size > 1000
+    summary = json.loads((out / "summary.json").read_text())
+    rows = campaign_report.difference_rows(summary)
+    assert len(rows) == sum(r.spec.controller != "passive" for r in runs)
+    by = {(e["mu"], e["controller"]): e for e in summary["runs"]}
+    for row in rows:
+        esc, passive = by[(row["mu"], row["controller"])], by[(row["mu"], "passive")]
+        mine, theirs, diff = row["values"]["brake_time_s"]
+        assert (mine, theirs) == (esc["brake_time_s"], passive["brake_time_s"]) and diff == mine - theirs
+    assert rows and page.count("<tr><td>tiny 60 km/h 20degrms</td>") == len(rows)
 
 
 def test_longest_runs_start_first() -> None:
