@@ -128,8 +128,22 @@ class DriverPath:
         return cls(x, np.full(x.size, y_m))
 
     @classmethod
-    def circle(cls, radius_m: float, *, lead_m: float, turns: float = 1.5, left: bool = True) -> DriverPath:
-        """Straight along +X up to the origin, then a circle of ``radius_m`` tangent to X there."""
+    def circle(
+        cls, radius_m: float, *, lead_m: float, turns: float = 1.5, left: bool = True, entry_m: float = 0.0
+    ) -> DriverPath:
+        """Straight along +X up to the origin, then a circle of ``radius_m`` tangent to X there; with
+        ``entry_m`` > 0 a clothoid (curvature rising linearly with arc length over ``entry_m``) from
+        the origin into the circle instead of the curvature step."""
+        if entry_m > 0.0:
+            sign = 1.0 if left else -1.0
+            ds = 0.5
+            s = np.arange(-lead_m, entry_m + turns * 2.0 * math.pi * radius_m + ds, ds)
+            kappa = sign / radius_m * np.clip(s / entry_m, 0.0, 1.0)
+            def integral(f: np.ndarray) -> np.ndarray:  # trapezoidal, from the path's start
+                return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * ds)])
+
+            heading = integral(kappa)
+            return cls(-lead_m + integral(np.cos(heading)), integral(np.sin(heading)))
         lead_x = np.arange(-lead_m, 0.0, 1.0)
         n = max(int(turns * 2.0 * math.pi * radius_m), 8)
         phi = np.linspace(0.0, turns * 2.0 * math.pi, n)

@@ -262,10 +262,11 @@ class ConeTrackParams:
 
 @dataclass(frozen=True)
 class BrakeInTurnParams:
-    """ISO 7975: a steady circle at the ay target (amplitude, g), then a driver brake step with
-    the wheel held."""
+    """ISO 7975: a steady circle at the ay target (amplitude, g), entered along a clothoid, then a
+    driver brake step with the wheel held."""
 
     ay_g: float = _p("g", 0.5, gt=0.0, le=1.5)
+    entry_m: float = _p("m", 40.0, ge=0.0, le=500.0)  # the clothoid from the start into the circle
     settle_s: float = _p("s", 8.0, gt=1.0, le=60.0)
     ramp_s: float = _p("s", 0.15, ge=0.0, le=2.0)
     after_s: float = _p("s", 5.0, gt=1.0, le=30.0)
@@ -1174,7 +1175,7 @@ def _run_brake_in_turn(ctx: _Context) -> Outcome:
     p: BrakeInTurnParams = ctx.manoeuvre.params
     ay_g = _ay_target(ctx, p.ay_g, p.ay_limit_mu_share)
     radius = ctx.v0**2 / (ay_g * G_MPS2)
-    path = DriverPath.circle(radius, lead_m=20.0, turns=1.2)
+    path = DriverPath.circle(radius, lead_m=20.0, turns=1.2, entry_m=p.entry_m)
     t_b = p.settle_s
     follower = ctx.manoeuvre.header.driver.follower(path, ctx.vehicle)
     driver = Driver(

@@ -101,3 +101,18 @@ def test_steering_noise_is_seeded_and_has_its_rms() -> None:
     assert not np.array_equal(a.values, c.values)
     rms = math.degrees(float(np.sqrt(np.mean(a.values[a.t >= 0.5] ** 2))))
     assert 1.9 < rms < 2.1
+
+
+def test_circle_with_a_clothoid_entry() -> None:
+    """The clothoid entry: curvature 0 up to the origin, rising linearly over entry_m, then 1/R; the
+    path tangent to X at the origin and its circle of the right radius."""
+    r, entry = 100.0, 40.0
+    path = DriverPath.circle(r, lead_m=20.0, turns=1.0, entry_m=entry)
+    k = [path.curvature_at(s) for s in (10.0, 20.0 + 0.5 * entry, 20.0 + entry + 50.0)]
+    assert abs(k[0]) < 1e-9
+    assert abs(k[1] - 0.5 / r) < 2e-4
+    assert abs(k[2] - 1.0 / r) < 1e-4
+    i0 = int(np.argmin(np.abs(path.s - 20.0)))
+    assert abs(path.x[i0]) < 1e-9 and abs(path.y[i0]) < 1e-9 and abs(path.heading[i0]) < 1e-3
+    right = DriverPath.circle(r, lead_m=20.0, turns=1.0, entry_m=entry, left=False)
+    assert np.allclose(right.y, -path.y)

@@ -162,7 +162,7 @@ def test_brake_in_turn_circle_is_held_without_oscillation_and_the_passive_car_fo
     got = r.metrics
     assert r.passed, r.why
     assert got["ay_before_g"] == pytest.approx(0.5, abs=0.015)
-    assert (got["swa_rate_rms_dps"] or 99.0) < 15.0  # the path follower's: 605 deg/s
+    assert (got["swa_rate_rms_dps"] or 99.0) < 10.0  # the path follower's: 609 deg/s
     assert (got["swa_osc_rms_deg"] or 99.0) < 0.5  # the path follower's: 38 deg
     assert got["swa_held_deg"] == pytest.approx(0.0, abs=1e-9)
     assert 0.25 < (got["decel_1s_g"] or 0.0) < 0.45
@@ -170,7 +170,7 @@ def test_brake_in_turn_circle_is_held_without_oscillation_and_the_passive_car_fo
     v1_over_v0 = 1.0 - (got["decel_1s_g"] or 0.0) * 9.81 / (80.0 / 3.6)
     assert v1_over_v0 < (got["yaw_rate_ratio_1s"] or 0.0) < 1.5
     follower = replace(m, header=replace(m.header, driver=replace(m.header.driver, preview_times_s=())))
-    old = run_scenario(follower, spec)
+    old = run_scenario(follower, spec)  # (a circle entered along the clothoid, too)
     assert (old.metrics["swa_rate_rms_dps"] or 0.0) > 100.0
     assert (old.metrics["swa_osc_rms_deg"] or 0.0) > 5.0
     assert not old.passed and any("swa_rate_rms_dps" in w for w in old.why)
