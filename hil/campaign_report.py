@@ -107,7 +107,7 @@ def heat_maps(summary: dict[str, Any], out_dir: Path) -> list[str]:
     ax.set_yticks(range(len(rows)), [f"{r} [{key[r.split()[0]]}]" for r in rows], fontsize=6)
     ax.set_title("pass (green) / fail (red); text: the scenario's key metric", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out_dir / "heatmap.png", dpi=110)
+    fig.savefig(out_dir / "heatmap.png", dpi=110, bbox_inches="tight")  # the row labels whole
     plt.close(fig)
     esc = [c for c in ctrls if c != "passive"]
     names = ["heatmap.png"]
@@ -131,7 +131,7 @@ def heat_maps(summary: dict[str, Any], out_dir: Path) -> list[str]:
         ax.set_yticks(range(len(rows)), [f"{r} [{key[r.split()[0]]}]" for r in rows], fontsize=6)
         ax.set_title("key metric: ESC on minus passive", fontsize=8)
         fig.tight_layout()
-        fig.savefig(out_dir / "difference.png", dpi=110)
+        fig.savefig(out_dir / "difference.png", dpi=110, bbox_inches="tight")
         plt.close(fig)
         names.append("difference.png")
     return names
