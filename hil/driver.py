@@ -22,7 +22,7 @@ decision acts, takes the path's curvature a preview ahead of that point and corr
 the lateral and course errors there (:meth:`PathFollower.target`), steers that
 curvature with the car's understeer compensated (``delta = (L + K_us v^2) kappa``),
 updates every ``update_s`` and acts ``reaction_s`` later (a delay line), with a
-steering-rate limit.
+steering-rate limit and the steering lock.
 Everything is deterministic: the noise comes from a seeded generator.
 """
 
@@ -128,8 +128,22 @@ class DriverPath:
         return cls(x, np.full(x.size, y_m))
 
     @classmethod
-    def circle(cls, radius_m: float, *, lead_m: float, turns: float = 1.5, left: bool = True) -> DriverPath:
-        """Straight along +X up to the origin, then a circle of ``radius_m`` tangent to X there."""
+    def circle(
+        cls, radius_m: float, *, lead_m: float, turns: float = 1.5, left: bool = True, entry_m: float = 0.0
+    ) -> DriverPath:
+        """Straight along +X up to the origin, then a circle of ``radius_m`` tangent to X there; with
+        ``entry_m`` > 0 a clothoid (curvature rising linearly with arc length over ``entry_m``) from
+        the origin into the circle instead of the curvature step."""
+        if entry_m > 0.0:
+            sign = 1.0 if left else -1.0
+            ds = 0.5
+            s = np.arange(-lead_m, entry_m + turns * 2.0 * math.pi * radius_m + ds, ds)
+            kappa = sign / radius_m * np.clip(s / entry_m, 0.0, 1.0)
+            def integral(f: np.ndarray) -> np.ndarray:  # trapezoidal, from the path's start
+                return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * ds)])
+
+            heading = integral(kappa)
+            return cls(-lead_m + integral(np.cos(heading)), integral(np.sin(heading)))
         lead_x = np.arange(-lead_m, 0.0, 1.0)
         n = max(int(turns * 2.0 * math.pi * radius_m), 8)
         phi = np.linspace(0.0, turns * 2.0 * math.pi, n)
@@ -204,11 +218,12 @@ class PathFollowerSettings:
     prediction_s: float = 0.1  # on top of the reaction time: the steering and tyre lag the driver expects
     update_s: float = 0.01
     max_rate_radps: float = math.radians(800.0)
+    lock_rad: float = math.radians(540.0)  # the steering wheel's lock (1.5 turns each way)
 
 
 class _ReactingSteer:
     """A driver's steering: a decision (``target``) every ``update_s`` that acts ``reaction_s``
-    later, followed at the steering-rate limit."""
+    later, followed at the steering-rate limit up to the steering lock."""
 
     settings: PathFollowerSettings
     _delay: _DelayLine
@@ -221,7 +236,8 @@ class _ReactingSteer:
         if self._delay.due(m.t_s):
             goal = self._delay.push(m.t_s, self.target(m))
             step = self.settings.max_rate_radps * self.settings.update_s
-            self._swa += min(max(goal - self._swa, -step), step)
+            lock = self.settings.lock_rad
+            self._swa = min(max(self._swa + min(max(goal - self._swa, -step), step), -lock), lock)
         return self._swa
 
 

@@ -43,12 +43,14 @@ import numpy as np
 import yaml
 from scipy import sparse
 from scipy.optimize import linprog
+from scipy.signal import butter, sosfiltfilt
 
 from dbc import control
 from dbc.bus import open_bus
 from dbc.secoc import SecOC
 from ecu.config import DEFAULT_PATH as CONTROLLER_CONFIG
 from ecu.config import ControllerConfig
+from ecu.interface import Controller
 from hil import controllers, settings
 from hil.closedloop import InProcessLoop, StopCondition, Timeseries, timeseries_from_traces
 from hil.driver import (
@@ -160,6 +162,7 @@ class DriverSpec:
     bandwidth_radps: float = field(default=3.0, metadata={"gt": 0.0, "le": 30.0, "unit": "rad/s"})
     damping: float = field(default=1.3, metadata={"gt": 0.0, "le": 5.0, "unit": "-"})
     max_rate_dps: float = field(default=800.0, metadata={"gt": 0.0, "le": 3000.0, "unit": "deg/s"})
+    lock_deg: float = field(default=540.0, metadata={"gt": 0.0, "le": 1080.0, "unit": "deg"})
     # given: the optimal-preview driver (hil.driver.PreviewSteer) at these instants after its reaction
     preview_times_s: tuple[float, ...] = ()
 
@@ -179,6 +182,7 @@ class DriverSpec:
             bandwidth_radps=self.bandwidth_radps,
             damping=self.damping,
             max_rate_radps=math.radians(self.max_rate_dps),
+            lock_rad=math.radians(self.lock_deg),
         )
 
 
@@ -258,10 +262,11 @@ class ConeTrackParams:
 
 @dataclass(frozen=True)
 class BrakeInTurnParams:
-    """ISO 7975: a steady circle at the ay target (amplitude, g), then a driver brake step with
-    the wheel held."""
+    """ISO 7975: a steady circle at the ay target (amplitude, g), entered along a clothoid, then a
+    driver brake step with the wheel held."""
 
     ay_g: float = _p("g", 0.5, gt=0.0, le=1.5)
+    entry_m: float = _p("m", 40.0, ge=0.0, le=500.0)  # the clothoid from the start into the circle
     settle_s: float = _p("s", 8.0, gt=1.0, le=60.0)
     ramp_s: float = _p("s", 0.15, ge=0.0, le=2.0)
     after_s: float = _p("s", 5.0, gt=1.0, le=30.0)
@@ -429,6 +434,10 @@ KNOWN_METRICS: dict[str, tuple[str, ...]] = {
         "yaw_rate_ratio_1s",
         "beta_1s_deg",
         "lateral_deviation_1s_m",
+        "decel_1s_g",
+        "swa_rate_rms_dps",
+        "swa_osc_rms_deg",
+        "swa_held_deg",
         "stopping_distance_m",
     ),
     "split_mu_braking": (
@@ -437,6 +446,8 @@ KNOWN_METRICS: dict[str, tuple[str, ...]] = {
         "max_lateral_deviation_m",
         "max_swa_deg",
         "swa_rms_deg",
+        "swa_rate_rms_dps",
+        "swa_osc_rms_deg",
     ),
     "straight_noise": ("swa_rms_deg", "final_lateral_offset_m"),
 }
@@ -546,6 +557,25 @@ def plant_params_for(base: PlantParams, manoeuvre: Manoeuvre, mu: float) -> Plan
 
 
 _BASE: dict[str, Any] = {}
+
+
+# Controllers whose construction costs more than a run's share: the explicit law is loaded, checked
+# and hashed (about a second of CPU), the C library opened. One per process, reset before every run
+# (its state is the C firmware's, which ``reset`` re-initialises in full).
+REUSED_CONTROLLERS = frozenset({"explicit"})
+_CONTROLLERS: dict[str, Controller] = {}
+
+
+def _controller(name: str) -> Controller:
+    """The controller block of a run: a fresh one, or this process's one reset for the names of
+    ``REUSED_CONTROLLERS``."""
+    if name not in REUSED_CONTROLLERS:
+        return controllers.make_controller(name)
+    block = _CONTROLLERS.get(name)
+    if block is None:
+        block = _CONTROLLERS[name] = controllers.make_controller(name)
+    block.reset()
+    return block
 
 
 def _defaults() -> tuple[PlantParams, TestSettings, ControllerConfig]:
@@ -699,9 +729,8 @@ def run_scenario(
     bound = controllers.yaw_rate_error_bound_radps(spec.controller)
     loop: InProcessLoop | DrivenBusLoop
     if bus is None:
-        loop = InProcessLoop(
-            params, controllers.make_controller(spec.controller), test.closed_loop, yaw_rate_bound_radps=bound
-        )
+        block = _controller(spec.controller)
+        loop = InProcessLoop(params, block, test.closed_loop, yaw_rate_bound_radps=bound)
         tick_s, transport = loop.ecu.controller.period_s, "in-process"
     else:
         where = record_dir if record_dir is not None else Path(tempfile.mkdtemp(prefix="brakehil-scenario-"))
@@ -828,6 +857,27 @@ Outcome = tuple[Timeseries, dict[str, float | None], dict[str, Any]]
 
 def _window(ts: Timeseries, t0: float, t1: float) -> np.ndarray:
     return (ts.t_s >= t0) & (ts.t_s <= t1)
+
+
+STEERING_OSC_HZ = 1.0  # a driver's corrections on a circle or a straight lie below this
+
+
+def steering_metrics(ts: Timeseries, window: np.ndarray) -> dict[str, float | None]:
+    """How calmly the driver steered over ``window`` (a mask of the record): the RMS of the
+    steering-wheel rate (deg/s) and the RMS of the steering-wheel angle's content above
+    ``STEERING_OSC_HZ`` (deg; a 2nd-order Butterworth high-pass run forward and backward): an
+    oscillating driver has both large, a driver holding a circle or a lane has both small."""
+    t, swa = ts.t_s[window], np.degrees(ts.swa_rad[window])
+    if t.size < 32:
+        return {"swa_rate_rms_dps": None, "swa_osc_rms_deg": None}
+    rate = np.gradient(swa, t)
+    fs = 1.0 / float(np.median(np.diff(t)))
+    sos = butter(2, STEERING_OSC_HZ, btype="highpass", fs=fs, output="sos")
+    osc = sosfiltfilt(sos, swa - np.polyval(np.polyfit(t - t[0], swa, 1), t - t[0]))
+    return {
+        "swa_rate_rms_dps": float(np.sqrt(np.mean(rate**2))),
+        "swa_osc_rms_deg": float(np.sqrt(np.mean(osc**2))),
+    }
 
 
 def _run_swd(ctx: _Context) -> Outcome:
@@ -1125,7 +1175,7 @@ def _run_brake_in_turn(ctx: _Context) -> Outcome:
     p: BrakeInTurnParams = ctx.manoeuvre.params
     ay_g = _ay_target(ctx, p.ay_g, p.ay_limit_mu_share)
     radius = ctx.v0**2 / (ay_g * G_MPS2)
-    path = DriverPath.circle(radius, lead_m=20.0, turns=1.2)
+    path = DriverPath.circle(radius, lead_m=20.0, turns=1.2, entry_m=p.entry_m)
     t_b = p.settle_s
     follower = ctx.manoeuvre.header.driver.follower(path, ctx.vehicle)
     driver = Driver(
@@ -1143,12 +1193,19 @@ def _run_brake_in_turn(ctx: _Context) -> Outcome:
     i_1 = int(np.searchsorted(ts.t_s, t_b + 1.0))
     lat = path.lateral_errors(ts.x_m[i_1 : i_1 + 1], ts.y_m[i_1 : i_1 + 1]) if i_1 < len(ts) else [math.nan]
     before = _window(ts, t_b - 1.0, t_b)
+    v = np.hypot(ts.vx_mps, ts.vy_mps)
+    v_b, v_1 = float(np.interp(t_b, ts.t_s, v)), float(np.interp(t_b + 1.0, ts.t_s, v))
+    held = ts.t_s >= t_b + 0.05
     return ts, {
         "ay_target_g": ay_g,
         "ay_before_g": float(np.mean(ts.ay_mps2[before]) / G_MPS2),
         "yaw_rate_ratio_1s": r_1 / r_b if abs(r_b) > 1e-3 else None,
         "beta_1s_deg": math.degrees(float(np.interp(t_b + 1.0, ts.t_s, ts.beta_rad))),
         "lateral_deviation_1s_m": float(lat[0]),
+        "decel_1s_g": (v_b - v_1) / G_MPS2 if i_1 < len(ts) else None,
+        # the circle's second half, before the brake: the driver holds it without oscillating
+        **steering_metrics(ts, _window(ts, 0.5 * t_b, t_b)),
+        "swa_held_deg": float(np.degrees(np.ptp(ts.swa_rad[held]))) if np.any(held) else None,
         "stopping_distance_m": float(np.sum(seg)) if stopped else None,
     }, {"path": (path.x.tolist(), path.y.tolist())}
 
@@ -1174,6 +1231,8 @@ def _run_split_mu(ctx: _Context) -> Outcome:
         "max_lateral_deviation_m": float(np.max(np.abs(ts.y_m))),
         "max_swa_deg": float(np.degrees(np.max(np.abs(swa)))),
         "swa_rms_deg": float(np.degrees(np.sqrt(np.mean(swa**2)))),
+        # while braking above 5 m/s: the driver counter-steers the split brakes without oscillating
+        **steering_metrics(ts, (ts.t_s >= p.lead_s) & (np.hypot(ts.vx_mps, ts.vy_mps) > 5.0)),
     }, {"path": ([0.0, float(np.max(ts.x_m))], [0.0, 0.0])}
 
 
@@ -1212,6 +1271,32 @@ RUNNERS: dict[str, Callable[[_Context], Outcome]] = {
     "split_mu_braking": _run_split_mu,
     "straight_noise": _run_straight_noise,
 }
+
+
+def planned_drive_s(manoeuvre: Manoeuvre, speed_kph: float) -> float:
+    """About how many seconds of driving a run of ``manoeuvre`` at ``speed_kph`` simulates (the
+    campaign starts the longest runs first; an estimate from the kind's parameters, not a result)."""
+    p, v = manoeuvre.params, max(speed_kph / 3.6, 1.0)
+    test = _defaults()[1]
+    kind = manoeuvre.header.kind
+    if kind == "swd":
+        return swd_profile(test.swd, test.criteria, p.a_deg, p.direction).duration_s
+    if kind == "sis":
+        return sis_profile(test.sis, p.direction).duration_s
+    if kind == "steady_state":
+        return float(p.lead_s + p.ramp_s + p.settle_s + p.hold_s)
+    if kind == "step_steer":
+        return float(p.lead_s + 0.2 + p.after_s)
+    if kind == "sine":
+        return float(p.lead_s + 1.0 / p.frequency_hz + p.tail_s)
+    if kind == "cone_track":
+        length = p.lead_m + (61.0 if p.track == "iso3888_2" else p.cone_spacing_m * (p.cones - 1)) + 30.0
+        return float((1 + p.search_steps) * length / v)
+    if kind == "brake_in_turn":
+        return float(p.settle_s + p.after_s)
+    if kind == "split_mu_braking":
+        return float(min(p.lead_s + v / (0.3 * G_MPS2), p.max_s))
+    return float(getattr(p, "duration_s", 10.0))
 
 
 def result_json(result: ScenarioResult) -> str:
