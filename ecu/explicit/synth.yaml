@@ -14,9 +14,10 @@ box:
   # optical sideslip sensor and reaches 7.2 deg with the production sensor set (on-board
   # estimator) at 270 deg; 8.6 deg leaves room for the estimator's error.
   alpha_r_max_rad: 0.15
-  # Speed: 80 +- 2 km/h at the start (upper edge 82.8 km/h); the controlled SUV brakes down
-  # to 52.7 km/h while the ESC acts, v_min = 50.4 km/h.
-  v_min_mps: 14.0
+  # Speed: 80 +- 2 km/h at the start (upper edge 82.8 km/h); with the production sensor set
+  # and the wheel-slip limitation the controlled SUV brakes down to 46 km/h (12.8 m/s) while
+  # the ESC still acts at 270 deg; v_min = 37.8 km/h leaves room for a stronger intervention.
+  v_min_mps: 10.5
   v_max_mps: 23.0
   # Road-wheel angle: 270.9 deg of steering-wheel angle (final run) / steering ratio 16.
   delta_max_rad: 0.3
@@ -40,8 +41,9 @@ tolerances:
   #     |dJ| <= 0.0005 pp, RMS 3.1 bar (worst run 5.6), every run passes, no fallback;
   #   0.9/0.45/0.45: 3,035 regions, 205 kB; |dJ| <= 0.012 pp, RMS 3.2 bar (worst 5.6), and
   #     16 ticks where layer 3 refused a law value (+200 N: a driving force) and fell back.
-  # (the three with the alpha_R box at 0.12 rad). With the box at 0.15 rad, 0.8/0.4/0.4 gives
-  # 4,981 regions in 374 kB; the partitions beyond the rear-slip bound hold up to 313 regions.
+  # (the three with the box alpha_R <= 0.12 rad, v >= 14 m/s). With alpha_R <= 0.15 rad and
+  # v >= 10.5 m/s, 0.8/0.4/0.4 gives 5,515 regions; the partitions beyond the rear-slip bound
+  # hold up to about 300 regions.
   # Tighter values exceed the seed's complexity (rho 0.25: about 5,700 regions at 0.12 rad).
   eps: 0.8
   rho: 0.4
