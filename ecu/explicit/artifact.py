@@ -83,8 +83,13 @@ NP = 4  # number of parameters x_p
 NU = 4  # number of outputs (first-move longitudinal forces)
 REGION_TOL = 1e-9  # a point is in a region when A x <= b + REGION_TOL
 # Layer 3 (the C): the law's u may leave [u_lo, u_hi] by this fraction of the widest control range
-# before the evaluation counts as infeasible (see Law.u_feas_n).
-U_FEAS_FRACTION = zero.U_FEAS_FRACTION
+# before the evaluation counts as infeasible (see Law.u_feas_n). Region merging
+# (ecu/explicit/merge.py) lets a merged region's law depart from the absorbed region's by up to
+# the synthesis's merge_tol of the full braking force, so a merged law may leave the bounds by as
+# much near the absorbed region's faces: the slack covers the largest merge_tol the synthesis
+# accepts (MAX_MERGE_TOL) plus the solver noise.
+MAX_MERGE_TOL = 0.09
+U_FEAS_FRACTION = MAX_MERGE_TOL + zero.U_FEAS_FRACTION
 
 PARAMS = ("e_psidot_radps", "alpha_r_rad", "v_mps", "delta_rad")
 OUTPUTS = ("fx_fl_n", "fx_fr_n", "fx_rl_n", "fx_rr_n")
@@ -218,9 +223,10 @@ class Law:
     def u_feas_n(self) -> float:
         """Layer 3 feasibility slack (N): :data:`U_FEAS_FRACTION` of the widest control range.
 
-        An mp-QP law satisfies u_lo <= u <= u_hi up to solver noise, so the C treats a value beyond
-        this band as an untrustworthy evaluation and holds the previous control (seed Section 4.2,
-        third layer); inside the band u is saturated. Derived from the limits, not stored.
+        An mp-QP law satisfies u_lo <= u <= u_hi up to solver noise, and a merged region's law up
+        to the merge tolerance besides, so the C treats a value beyond this band as an
+        untrustworthy evaluation and holds the previous control (seed Section 4.2, third layer);
+        inside the band u is saturated. Derived from the limits, not stored.
         """
         return U_FEAS_FRACTION * max(hi - lo for lo, hi in zip(self.u_lo, self.u_hi, strict=True))
 
