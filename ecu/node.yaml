@@ -65,6 +65,7 @@ plausibility:                   # ecu/plausibility.py; a fault here -> degraded 
   quiet_yaw_accel_radps2: 0.6   # quasi-steady: |yaw acceleration| <= 34 deg/s^2 over a tick (noise: ~7)
   quiet_ay_jerk_mps3: 10.0      #   and |ay jerk| <= 10 m/s^3 (noise: ~1.4)
   quiet_swa_rate_radps: 0.35    #   and |steering rate| <= 20 deg/s
+  quiet_beta_rate_radps: 0.1    #   and |the estimator's sideslip rate| <= 5.7 deg/s (ay / v is off by it)
   quiet_cycles: 10              #   for 10 ticks (200 ms): then ay / v and the single-track yaw rate hold
   linear_ay_mps2: 1.5           # the steering's linear range (also at mu 0.3)
   lift_ay_mps2: 6.0             # above, an inner wheel may lift and keep its spin

@@ -98,6 +98,7 @@ class PlausibilityConfig:
     quiet_yaw_accel_radps2: float = field(metadata=_m("rad/s^2", gt=0.0, le=20.0))
     quiet_ay_jerk_mps3: float = field(metadata=_m("m/s^3", gt=0.0, le=500.0))
     quiet_swa_rate_radps: float = field(metadata=_m("rad/s", gt=0.0, le=50.0))
+    quiet_beta_rate_radps: float = field(metadata=_m("rad/s", gt=0.0, le=50.0))  # estimator's sideslip rate
     quiet_cycles: int = field(metadata=_m("ECU cycles", ge=1, le=500))  # ... for this many ticks
     linear_ay_mps2: float = field(metadata=_m("m/s^2", gt=0.0, le=10.0))  # the steering's linear range
     lift_ay_mps2: float = field(metadata=_m("m/s^2", gt=0.0, le=20.0))  # above: a wheel may lift

@@ -34,8 +34,10 @@ references, each used only where it is valid:
   ``|ay| <= lift_ay_mps2`` (beyond, an inner wheel may lift and keep its spin);
 - the kinematic yaw rate ``ay / (v cos beta) - d beta / dt`` with a fresh optical
   sideslip measurement (exact at any slip), or ``ay / v`` without one, which is off
-  by the sideslip rate: valid only in quasi-steady driving (yaw acceleration and
-  ay jerk over one tick below ``quiet_*`` for ``quiet_cycles`` ticks in a row);
+  by the sideslip rate: valid only in quasi-steady driving (yaw acceleration,
+  ay jerk, steering rate and the estimator's sideslip rate over one tick below
+  ``quiet_*`` for ``quiet_cycles`` ticks in a row: a car sliding back from a large
+  sideslip yaws slowly while its sideslip changes fast);
 - the linear single-track yaw rate for the steering angle and speed,
   ``v delta / (l (1 + K v^2))``: valid in quasi-steady driving in the steering's
   linear range (``|ay| <= linear_ay_mps2``) without brake intervention.
@@ -216,6 +218,7 @@ class PlausibilityMonitor:
         self._slowed = [False, False, False, False]  # slow since it was braked or unloaded
         self._quiet = 0
         self._prev: tuple[float, float, float] | None = None  # corrected r (rad/s), ay, swa (rad): last tick
+        self._beta_est_prev: float | None = None  # the estimator's sideslip one tick earlier
         self._beta_prev: float | None = None  # sideslip sensor at the previous tick (None: not fresh)
         self._slew_yaw = _Slew(c.max_yaw_accel_radps2 * dt / DEG)
         self._slew_ay = _Slew(c.max_ay_jerk_mps3 * dt)
@@ -305,6 +308,9 @@ class PlausibilityMonitor:
             and abs(ay - self._prev[1]) <= c.quiet_ay_jerk_mps3 * dt
             and abs(swa - self._prev[2]) <= c.quiet_swa_rate_radps * dt
         )
+        if beta_est_rad is not None and self._beta_est_prev is not None:
+            quiet_now = quiet_now and abs(beta_est_rad - self._beta_est_prev) <= c.quiet_beta_rate_radps * dt
+        self._beta_est_prev = beta_est_rad
         self._prev = (r, ay, swa)
         self._quiet = self._quiet + 1 if quiet_now else 0
         quiet = self._quiet >= c.quiet_cycles
