@@ -368,7 +368,10 @@ class EcuNode:
         self.rx = RxSupervisor(self.codec, on_clock=self._on_clock, secoc=secoc, echoes=transport_echoes(bus))
         self.estimator = Estimator(config.estimator, config.period_s)
         self.slip = SlipLimiter(
-            config.wheel_slip, track_m=config.estimator.track_m, p_max_bar=config.supervision.p_max_bar
+            config.wheel_slip,
+            track_m=config.estimator.track_m,
+            p_max_bar=config.supervision.p_max_bar,
+            period_s=config.period_s,
         )
         self.friction = FrictionEstimator(
             config.friction,
@@ -472,7 +475,6 @@ class EcuNode:
                 yaw_rate_radps=sensors.yaw_rate_radps,
                 wheel_speed_mps=sensors.wheel_speed_mps,
                 p_act_bar=sensors.p_act_bar,
-                period_s=cfg.period_s,
             )
         if plaus is not None and not plaus.plausible and not self.degraded:
             # a value under suspicion (rate-limited, or disagreeing while the check debounces) builds

@@ -39,6 +39,7 @@ class SlipLimiter:
     config: WheelSlipConfig
     track_m: float
     p_max_bar: float
+    period_s: float  # the ECU tick
     ceilings: list[float] = field(init=False)
     limited_ticks: int = field(init=False, default=0)
 
@@ -57,7 +58,6 @@ class SlipLimiter:
         yaw_rate_radps: float,
         wheel_speed_mps: Quad,
         p_act_bar: Quad,
-        period_s: float,
     ) -> Quad:
         """The requests limited by the ceilings after this tick's slip measurement."""
         c = self.config
@@ -73,7 +73,7 @@ class SlipLimiter:
             if slip > c.release_slip and p_act_bar[i] > c.brake_free_bar:
                 self.ceilings[i] = min(self.ceilings[i], c.release_factor * p_act_bar[i])
             elif slip < c.reapply_slip:
-                self.ceilings[i] = min(self.ceilings[i] + c.reapply_bar_per_s * period_s, self.p_max_bar)
+                self.ceilings[i] = min(self.ceilings[i] + c.reapply_bar_per_s * self.period_s, self.p_max_bar)
         out = tuple(min(p, cap) for p, cap in zip(p_req_bar, self.ceilings, strict=True))
         self.limited_ticks += any(o < p for o, p in zip(out, p_req_bar, strict=True))
         return out  # type: ignore[return-value]

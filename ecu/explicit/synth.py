@@ -111,8 +111,10 @@ class SynthConfig:
     min_width: tuple[float, float, float, float]  # smallest box width per parameter (SI)
     max_depth: int = field(metadata=_m("-", ge=1, le=64))
     random_points: int = field(metadata=_m("-", ge=0, le=256))
-    # at most artifact.MAX_MERGE_TOL: layer 3's slack covers what merging may add
-    merge_tol: float = field(metadata=_m("fraction of full braking force", ge=0.0, le=0.09))
+    # layer 3's slack covers what merging may add
+    merge_tol: float = field(
+        metadata=_m("fraction of full braking force", ge=0.0, le=artifact.MAX_MERGE_TOL)
+    )
     max_box_regions: int = field(metadata=_m("-", ge=1))
     hessian: str  # "lagrangian" or "cost"
     mpqp: MpQpConfig

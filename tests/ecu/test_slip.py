@@ -26,11 +26,13 @@ V = 20.0
 
 
 def _limiter() -> SlipLimiter:
-    return SlipLimiter(CFG, track_m=NODE.estimator.track_m, p_max_bar=NODE.supervision.p_max_bar)
+    return SlipLimiter(
+        CFG, track_m=NODE.estimator.track_m, p_max_bar=NODE.supervision.p_max_bar, period_s=DT
+    )
 
 
 def _step(lim, req, wheels, p_act, v=V):
-    return lim.limit(req, v_mps=v, yaw_rate_radps=0.0, wheel_speed_mps=wheels, p_act_bar=p_act, period_s=DT)
+    return lim.limit(req, v_mps=v, yaw_rate_radps=0.0, wheel_speed_mps=wheels, p_act_bar=p_act)
 
 
 def test_a_locked_braked_wheel_is_released_and_reapplied_when_it_rolls_again():
@@ -60,7 +62,7 @@ def test_an_unbraked_slow_wheel_and_a_slow_car_are_left_alone():
     slow = CFG.min_speed_mps * 0.9
     out = _step(lim, (100.0,) * 4, (0.0,) * 4, (100.0,) * 4, v=slow)
     assert out == (100.0,) * 4
-    off = SlipLimiter(dataclasses.replace(CFG, enabled=False), track_m=1.6, p_max_bar=180.0)
+    off = SlipLimiter(dataclasses.replace(CFG, enabled=False), track_m=1.6, p_max_bar=180.0, period_s=DT)
     assert _step(off, (100.0,) * 4, (0.0,) * 4, (100.0,) * 4) == (100.0,) * 4
 
 
