@@ -2,7 +2,9 @@
 
 Offsets (:class:`OffsetLearner`): the yaw-rate gyro's zero-rate offset and the
 lateral accelerometer's offset are learnt on line where a production ESC learns
-them: at standstill (yaw rate 0, the car at rest) and in straight driving (small
+them: at standstill (yaw rate 0, the car at rest: every wheel still and the
+accelerometers reading no more than a slope, since four wheels locked by the brake
+stand still too while the car slides on) and in straight driving (small
 steering angle and lateral acceleration, the rear axle free-rolling: the
 wheel-speed difference across the rear axle is the reference yaw rate, and the
 kinematic lateral acceleration is ``v r``). A first-order filter with a short
@@ -17,7 +19,9 @@ learns it with the offset, which is what the kinematic relation below needs.
 Speed: every wheel's spin rate times the calibrated radius, corrected for the
 yaw rate (a left wheel runs ``r * track / 2`` slower than the CG), then the mean
 of the two fastest wheels: braked wheels run slow under ESC intervention, so
-they are left out.
+they are left out. A fastest wheel more than ``spin_tolerance_rel`` +
+``spin_tolerance_mps`` above the next spins under drive torque (an unloaded inner
+driven wheel behind an open differential): the next one stands in for it.
 
 Friction: the model's tyre forces saturate at ``mu_est`` times the axle load.
 ``mu_est`` is never below the friction in use, ``hypot(ax, ay) / g``; when the
@@ -85,12 +89,13 @@ class OffsetLearner:
 
     def step(
         self, *, yaw_rate_radps: float, ay_mps2: float, swa_rad: float, v_mps: float,
-        wheel_speed_radps: Quad, p_act_bar: Quad,
+        wheel_speed_radps: Quad, p_act_bar: Quad, ax_mps2: float = 0.0,
     ) -> Offsets:
         c = self.config
         reference: float | None = None
         if max(wheel_speed_radps) * self.wheel_radius_m <= c.standstill_speed_mps:
-            reference = 0.0  # at rest: no yaw rate, no lateral acceleration but the road's slope
+            if math.hypot(ax_mps2, ay_mps2) <= c.standstill_max_accel_mps2:
+                reference = 0.0  # at rest: no yaw rate, no lateral acceleration but the road's slope
         elif (
             c.enabled
             and v_mps >= c.min_speed_mps
@@ -146,8 +151,10 @@ class Estimator:
         corner = tuple(w * c.wheel_radius_m for w in wheel_speed_radps)
         # left wheels (FL, RL) run at v - r t/2, right wheels (FR, RR) at v + r t/2
         at_cg = (corner[0] + half, corner[1] - half, corner[2] + half, corner[3] - half)
-        fastest = sorted(at_cg, reverse=True)[:2]
-        return 0.5 * (fastest[0] + fastest[1]), corner  # type: ignore[return-value]
+        first, second = sorted(at_cg, reverse=True)[:2]
+        if first > second * (1.0 + c.spin_tolerance_rel) + c.spin_tolerance_mps:
+            first = second  # a driven wheel spinning up: the braked or slipping ones are slower
+        return 0.5 * (first + second), corner  # type: ignore[return-value]
 
     def step(
         self, *, swa_rad: float, yaw_rate_radps: float, ay_mps2: float, wheel_speed_radps: Quad,

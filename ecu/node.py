@@ -543,6 +543,7 @@ class EcuNode:
             v_mps=v_raw,
             wheel_speed_radps=reading.wheel_speed_radps,
             p_act_bar=reading.p_act_bar,
+            ax_mps2=reading.ax_mps2,
         )
         plaus = self.plausibility.step(
             yaw_rate_dps=reading.yaw_rate_dps,

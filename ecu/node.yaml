@@ -12,6 +12,8 @@ supervision:
 
 estimator:
   wheel_radius_m: 0.37          # rolling radius calibrated in the ECU (255/55 R18)
+  spin_tolerance_rel: 0.1       # speed: the mean of the two fastest wheels (at the CG); the fastest is
+  spin_tolerance_mps: 0.5       #   left out when 10 % + 0.5 m/s above the next (a driven wheel spinning up)
   track_m: 1.62                 # seed Table 1
   lf_m: 1.10
   lr_m: 1.57
@@ -35,7 +37,8 @@ offset_learning:                # yaw-rate and ay offsets, at standstill and in 
   initial_tau_s: 0.3            # power-up learning: the first 1 s of learning ticks (the lead-in of a run)
   initial_s: 1.0
   tau_s: 5.0                    # afterwards slow: a drift of 0.01 deg/s per s lags by 0.05 deg/s
-  standstill_speed_mps: 0.05    # every wheel slower: at rest
+  standstill_speed_mps: 0.05    # every wheel slower: at rest, if hypot(ax, ay) is below 1.5 m/s^2 too (a
+  standstill_max_accel_mps2: 1.5  #  slope up to 15 %; a car sliding on locked wheels decelerates at mu g)
   min_speed_mps: 5.0            # straight driving: at least 18 km/h,
   max_swa_rad: 0.087            #   |SWA| <= 5 deg,
   max_ay_mps2: 0.5              #   |ay - its offset| <= 0.5 m/s^2,
@@ -87,7 +90,10 @@ plausibility:                   # ecu/plausibility.py; a fault here -> degraded 
   dropout_recovery_cycles: 25   # 0.5 s for a wheel that slowed while braked or unloaded: a locked inner wheel
                                 #   that lifted stands still until it touches down again (the slip limiter
                                 #   releases a locked wheel within ~0.15 s)
-                                #   within ~0.1 s of touching down (SWD 6.5A)
+  heading_tolerance_rad: 0.026  # heading consistency between two quasi-steady instants: the yaw rate's
+  heading_tolerance_rel: 0.06   #   integral against the lateral kinematics' within 1.5 deg + 6 % of the
+  heading_max_window_s: 10.0    #   yaw travel (the speed estimate's error under braking scales ay / v);
+                                #   a manoeuvre longer than 10 s without a quiet instant is not judged
 
 
 friction:                       # road-friction estimator (ecu/friction.py); mu: 1.0 = dry (ecu/controller.yaml)

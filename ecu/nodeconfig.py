@@ -36,6 +36,8 @@ class EstimatorConfig:
     """Speed from wheel speeds and the on-board sideslip estimator (ecu/estimator.py)."""
 
     wheel_radius_m: float = field(metadata=_m("m", gt=0.15, le=0.7))  # the ECU's calibration
+    spin_tolerance_rel: float = field(metadata=_m("-", ge=0.0, le=1.0))  # the fastest wheel spins when it
+    spin_tolerance_mps: float = field(metadata=_m("m/s", ge=0.0, le=10.0))  # is this much above the next
     track_m: float = field(metadata=_m("m", gt=0.5, le=3.0))
     lf_m: float = field(metadata=_m("m", gt=0.0, le=5.0))
     lr_m: float = field(metadata=_m("m", gt=0.0, le=5.0))
@@ -63,6 +65,7 @@ class OffsetLearningConfig:
     initial_s: float = field(metadata=_m("s", ge=0.0, le=1000.0))
     tau_s: float = field(metadata=_m("s", gt=0.0, le=1.0e4))  # afterwards
     standstill_speed_mps: float = field(metadata=_m("m/s", ge=0.0, le=1.0))  # every wheel slower: at rest
+    standstill_max_accel_mps2: float = field(metadata=_m("m/s^2", gt=0.0, le=5.0))  # ... hypot(ax, ay) below
     min_speed_mps: float = field(metadata=_m("m/s", gt=0.0, le=50.0))  # straight driving: at least
     max_swa_rad: float = field(metadata=_m("rad", gt=0.0, le=1.0))  # ... with at most this steering
     max_ay_mps2: float = field(metadata=_m("m/s^2", gt=0.0, le=5.0))  # ... this corrected ay
@@ -121,6 +124,9 @@ class PlausibilityConfig:
     dropout_ratio: float = field(metadata=_m("-", gt=0.0, lt=1.0))
     dropout_debounce_cycles: int = field(metadata=_m("ECU cycles", ge=1, le=500))
     dropout_recovery_cycles: int = field(metadata=_m("ECU cycles", ge=1, le=500))  # after braked/unloaded
+    heading_tolerance_rad: float = field(metadata=_m("rad", gt=0.0, le=1.0))  # heading consistency ...
+    heading_tolerance_rel: float = field(metadata=_m("-", ge=0.0, le=1.0))  # ... + this share of yaw travel
+    heading_max_window_s: float = field(metadata=_m("s", gt=0.0, le=60.0))  # longest window judged
 
 
 @dataclass(frozen=True)

@@ -55,6 +55,21 @@ controller and the estimator get the limited value) and, while the car moves
 faster than ``min_speed_mps``, counted; ``rate_fault_count`` limited ticks within
 ``rate_window_cycles`` are a fault (a noise burst, a jump).
 
+Heading consistency. The yaw rate's integral must match the lateral kinematics'
+over a whole manoeuvre, however transient: the acceleration normal to the velocity
+is ``v (r + d beta / dt)``, so from one quasi-steady instant to the next
+``integral of ((ay cos beta - ax sin beta) / v - r) dt`` equals the change of the
+sideslip (the estimator's, or the sensor's, at both ends). An anchor is a tick in
+quasi-steady driving (as for ``ay / v``) in the steering's linear range without
+sliding; at each anchor the window since the previous one is judged and a new one
+starts. The window's error must stay within ``heading_tolerance_rad +
+heading_tolerance_rel * integral of |r| dt`` (the speed estimate's error, which
+scales ay / v, grows with the yaw travel); a window longer than
+``heading_max_window_s`` is not judged (the offsets' integral would dominate). This is
+what sees a yaw-rate gain error: in a transient with both axles braked no
+instantaneous reference is valid, but the heading the sensor integrates to is off
+by the gain error times the yaw travel when the car settles.
+
 Lateral acceleration: implausible beyond ``max_abs_ay_mps2`` (more than any tyre
 can give), or, in quasi-steady driving up to ``lift_ay_mps2`` (as for ``ay / v``:
 a car sliding at a steady rate has ``ay != v r``) with the yaw rate confirmed by a
@@ -109,6 +124,7 @@ class PlausibilityFlags:
     steering: bool  # steering angle against the yaw rate's
     wheel_dropout: bool
     offset: bool  # a learnt offset beyond the sensor's specification
+    heading: bool  # the yaw rate's integral against the lateral kinematics' over the last window
     plausible: bool  # no check failing at this tick (counts towards recovery)
     fault: bool  # latched: set on any check, cleared after M consecutive plausible ticks
     residual_wheels_radps: float  # r - the nearer free-rolling axle's yaw rate; NaN: none / too slow
@@ -118,6 +134,7 @@ class PlausibilityFlags:
     model_ratio: float  # the nearest valid reference's residual over the band
     steering_ratio: float  # the steering residual over its band
     rate_ratio: float  # the largest change over its limit (every signal, this tick)
+    heading_ratio: float  # the window's heading error over its band (NaN: no window judged this tick)
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,6 +196,17 @@ class _Frozen:
         return self.hi[i] - self.lo[i] if self.count else 0.0
 
 
+@dataclass(slots=True)
+class _HeadingWindow:
+    """The heading consistency's accumulators since an anchor."""
+
+    beta_rad: float  # the sideslip at the anchor
+    error_rad: float = 0.0  # integral of (a_normal / v - r) dt
+    travel_rad: float = 0.0  # integral of |r| dt
+    span_s: float = 0.0
+    slid: bool = False  # the car slid (beyond model_max_sideslip_rad) within the window
+
+
 class PlausibilityMonitor:
     """``step(...)`` once per ECU tick with the latest decoded signals and which are fresh."""
 
@@ -226,6 +254,7 @@ class PlausibilityMonitor:
         self._slew_swa = _Slew(c.max_swa_rate_radps * dt / DEG)
         self._slew_wheels = [_Slew(c.max_wheel_accel_radps2 * dt) for _ in range(4)]
         self._limited: deque[bool] = deque(maxlen=c.rate_window_cycles)
+        self._window: _HeadingWindow | None = None  # since the last anchor (None: none yet)
         self._plausible_run = 0
         self._fault = False
         self.events = 0  # faults raised since the reset (for the run report)
@@ -364,6 +393,18 @@ class PlausibilityMonitor:
             self._disagree = self._steer_disagree = self._ay_disagree = 0
         model = self._disagree >= c.debounce_cycles
         ay_model = self._ay_disagree >= c.debounce_cycles
+        heading_ratio = self._heading(
+            moving=moving,
+            anchor=moving and quiet and not sliding and abs(ay) <= c.linear_ay_mps2,
+            sliding=sliding,
+            r=r,
+            ay=ay,
+            ax=acc.ax_mps2,
+            v=v_mps,
+            beta=beta if beta is not None else beta_est_rad,
+            fresh=inertial_fresh,
+        )
+        heading = heading_ratio > 1.0
 
         dropout = False
         if wheels_fresh:
@@ -382,7 +423,7 @@ class PlausibilityMonitor:
         )
 
         frozen = frozen_yaw or frozen_ay or frozen_swa
-        failing = frozen or model or ay_model or rate or steering or dropout or offset
+        failing = frozen or model or ay_model or rate or steering or dropout or offset or heading
         pending = self._disagree or self._steer_disagree or self._ay_disagree or max(self._dropout) or limited
         plausible = not failing and not pending
         if failing:
@@ -401,6 +442,7 @@ class PlausibilityMonitor:
             steering=steering,
             wheel_dropout=dropout,
             offset=offset,
+            heading=heading,
             plausible=plausible,
             fault=self._fault,
             residual_wheels_radps=res_w,
@@ -409,7 +451,45 @@ class PlausibilityMonitor:
             model_ratio=model_ratio,
             steering_ratio=steering_ratio,
             rate_ratio=rate_ratio,
+            heading_ratio=heading_ratio,
         )
+
+    def _heading(
+        self,
+        *,
+        moving: bool,
+        anchor: bool,
+        sliding: bool,
+        r: float,
+        ay: float,
+        ax: float,
+        v: float,
+        beta: float | None,
+        fresh: bool,
+    ) -> float:
+        """Integrate the window; at an anchor judge it (its error over the band) and start the next.
+        A window in which the car slid is not judged (the speed estimate and the sideslip lose
+        their accuracy there, as for the instantaneous references)."""
+        c, dt = self.config, self.period_s
+        if not moving:
+            self._window = None
+            return math.nan
+        b = beta if beta is not None and math.isfinite(beta) else 0.0
+        w = self._window
+        if w is not None and fresh:
+            w.error_rad += ((ay * math.cos(b) - ax * math.sin(b)) / v - r) * dt
+            w.travel_rad += abs(r) * dt
+            w.span_s += dt
+            w.slid |= sliding
+        ratio = math.nan
+        if w is not None and w.span_s > c.heading_max_window_s:
+            self._window = w = None  # too long to judge: wait for the next anchor
+        if anchor:
+            if w is not None and w.span_s > 0.0 and not w.slid:
+                band = c.heading_tolerance_rad + c.heading_tolerance_rel * w.travel_rad
+                ratio = abs(w.error_rad - (b - w.beta_rad)) / band
+            self._window = _HeadingWindow(beta_rad=b)
+        return ratio
 
     def _accepted(self, yaw: float, ay: float, ax: float, swa: float, wheels: Quad) -> Accepted:
         def val(slew: _Slew, raw: float) -> float:

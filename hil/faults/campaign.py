@@ -201,11 +201,11 @@ def _sensor(
 # The sensor faults (plant.sensors.SensorFault): the frames carry them with intact E2E and SecOC,
 # the ECU's plausibility monitors must find them (ecu/SAFETY.md); in-process only (the sensor
 # model runs in the plant node of this process). Onset in the dwell, as the frame faults, but
-# the gain error's: from the steer's reversal (1.0 s), while the yaw rate is large and the model
-# references hold (at the limit in the dwell they pause, and once the car runs straight a gain
-# error changes nothing: ecu/SAFETY.md). Each window lasts until the detection has had its
-# chance (the offsets and the dropout are caught once the car has settled after the manoeuvre,
-# the drift once it has grown past the bands), and the run lasts SETTLE_S beyond it for the
+# the gain error's: from the steer's reversal (1.0 s), so that the yaw travel it scales is large
+# (once the car runs straight a gain error changes nothing: ecu/SAFETY.md). Each window lasts
+# until the detection has had its chance (the offsets, the gain error and the dropout are
+# caught once the car has settled after the manoeuvre, the drift once it has grown past the
+# bands), and the run lasts SETTLE_S beyond it for the
 # recovery (longer where the ECU has learnt part of the yaw-rate offset, which it unlearns
 # after the fault has cleared).
 SETTLE_S = {"sensor_yaw_offset_5dps": 5.5, "sensor_yaw_drift_1dps_per_s": 3.0}
@@ -213,7 +213,7 @@ SENSOR_CASES: tuple[Fault, ...] = (
     _sensor("sensor_yaw_stuck", "stuck", "yaw_rate", 0.4),
     _sensor("sensor_yaw_offset_5dps", "offset", "yaw_rate", 2.5, 5.0),
     _sensor("sensor_yaw_drift_1dps_per_s", "drift", "yaw_rate", 6.0, 1.0),
-    _sensor("sensor_yaw_gain_1.5", "gain", "yaw_rate", 2.0, 1.5, start_s=1.0),
+    _sensor("sensor_yaw_gain_1.5", "gain", "yaw_rate", 3.0, 1.5, start_s=1.0),
     _sensor("sensor_yaw_noise_burst_5dps", "noise", "yaw_rate", 0.5, 5.0, seed=7),
     _sensor("sensor_swa_offset_15deg", "offset", "swa", 2.0, 15.0),
     _sensor("sensor_wheel_dropout_RL", "dropout", "wheel_speed", 2.0, wheel="RL"),

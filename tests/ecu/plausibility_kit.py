@@ -259,6 +259,6 @@ def sensor_fault_run(
     first = hits[0]
     f = flags[records.index(first) - (len(records) - len(flags))]
     names = ("frozen_yaw_rate", "frozen_ay", "frozen_swa", "yaw_rate_model", "ay_model", "rate", "steering",
-             "wheel_dropout", "offset")
+             "wheel_dropout", "offset", "heading")
     p_max = max((max(r.p_req_bar) for r in records if onset_s - 1e-9 <= r.t_s < first.t_s), default=0.0)
     return FaultRun(onset_s, first.t_s, before, [n for n in names if getattr(f, n)], p_max, at_onset)

@@ -68,3 +68,20 @@ def test_estimator_error_over_the_series_explicit(mu: float, limit_deg: float) -
         for direction in ("left", "right"):
             err, _ = estimator_error_deg(mu, a, direction, "explicit")
             assert math.isfinite(err) and err <= limit_deg, (mu, a, direction, err)
+
+
+def test_speed_leaves_out_a_spinning_wheel_and_the_braked_ones():
+    from ecu.estimator import Estimator
+
+    cfg = settings.load(NodeConfig, ECU_CONFIG).estimator
+    est = Estimator(cfg, 0.02)
+    w = 20.0 / cfg.wheel_radius_m  # 20 m/s, straight
+    assert est.speed((w, w, w, w), 0.0)[0] == pytest.approx(20.0)
+    # a driven inner wheel spinning up at 3x (an open differential): the others' speed
+    assert est.speed((w, w, w, 3.0 * w), 0.0)[0] == pytest.approx(20.0)
+    # two wheels locked by the brake: the two free ones
+    assert est.speed((0.0, w, 0.0, w), 0.0)[0] == pytest.approx(20.0)
+    # a spinning wheel beside a locked one
+    assert est.speed((0.0, w, w, 3.0 * w), 0.0)[0] == pytest.approx(20.0)
+    # wheels within the tolerance of each other are all real: the mean of the two fastest
+    assert est.speed((w, w, w, 1.05 * w), 0.0)[0] == pytest.approx(20.5)

@@ -119,20 +119,23 @@ def test_yaw_rate_frozen_before_the_manoeuvre_caught_once_the_car_turns():
     assert first.t_s - 1.5 <= 0.1  # the steer starts at 1.5 s
 
 
-def _step(mon, *, r, ay=0.0, swa=0.0, v=22.0, wheels=None, beta=0.0):
+def _step(mon, *, r, ay=0.0, swa=0.0, v=22.0, wheels=None, beta=0.0, p_act=(0.0,) * 4, beta_est=None):
+    """One tick; ``beta`` the optical sensor's sideslip (deg), or with ``beta_est`` (rad) none: the
+    production set, the estimator's sideslip instead."""
     w = wheels if wheels is not None else (60.0, 60.0, 60.0, 60.0)
     return mon.step(
         yaw_rate_dps=r,
         ay_mps2=ay,
         swa_deg=swa,
         wheel_speed_radps=w,
-        p_act_bar=(0.0, 0.0, 0.0, 0.0),
+        p_act_bar=p_act,
         beta_deg=beta,
         v_mps=v,
         inertial_fresh=True,
         steering_fresh=True,
         wheels_fresh=True,
-        sideslip_fresh=True,
+        sideslip_fresh=beta_est is None,
+        beta_est_rad=beta_est,
     )
 
 
@@ -175,6 +178,47 @@ def test_one_reference_suffices_a_braked_axle_or_a_lifted_wheel_is_no_alarm():
     w[2] += 5.0  # inner rear wheel keeps its spin (lifted): rear reference wrong
     for i in range(20):
         assert not _step(mon, r=20.0 + 0.01 * i, ay=sig["ay"], wheels=tuple(w)).fault
+
+
+def _yaw_pulse(mon, *, gain: float, beta_deg: float = 0.0, straight_s: float = 0.0) -> list:
+    """A yaw pulse (30 deg/s peak over 1.5 s at 22 m/s, all four wheels braked: no instantaneous
+    reference holds) between quasi-steady straight driving, without a sideslip sensor (the
+    estimator's sideslip ``beta_deg`` in the pulse); the sensor reports ``gain`` x r."""
+    dt, v = kit.NODE.period_s, 22.0
+    braked = (40.0, 40.0, 40.0, 40.0)
+    flags = [_step(mon, r=0.0, v=v, beta_est=0.0) for _ in range(CFG.quiet_cycles + 2)]  # an anchor
+    for i in range(round(straight_s / dt)):  # ``straight_s`` of weaving (never quasi-steady) first
+        r = 1.0 if i % 2 else -1.0
+        flags.append(_step(mon, r=r, ay=v * r * kit.DEG, v=v, p_act=braked, beta_est=0.0))
+    n = round(1.5 / dt)
+    for i in range(n):
+        r = 30.0 * math.sin(math.pi * (i + 1) / n)
+        beta = beta_deg * kit.DEG * math.sin(math.pi * (i + 1) / n)
+        flags.append(_step(mon, r=gain * r, ay=v * r * kit.DEG, v=v, p_act=braked, beta_est=beta))
+    return flags + [_step(mon, r=0.0, v=v, beta_est=0.0) for _ in range(CFG.quiet_cycles + 2)]  # next anchor
+
+
+def test_heading_consistency_catches_a_yaw_rate_gain_error_no_instantaneous_check_can():
+    healthy = _yaw_pulse(_without_rate_limits(), gain=1.0)
+    assert not any(f.fault for f in healthy)
+    judged = [f.heading_ratio for f in healthy if not math.isnan(f.heading_ratio)]
+    assert max(judged) < 0.05  # the kinematics agree with the yaw rate's integral
+    faulty = _yaw_pulse(_without_rate_limits(), gain=1.5)
+    assert not any(f.fault for f in faulty[: -CFG.quiet_cycles - 2])  # nothing sees it during the pulse
+    hits = [i for i, f in enumerate(faulty) if f.heading]
+    assert len(hits) == 1 and faulty[hits[0]].fault and faulty[hits[0]].heading_ratio > 2.0
+    assert not any(f.yaw_rate_model or f.ay_model or f.steering for f in faulty)
+    # the quasi-steady instant that ends the window judges it: within quiet_cycles of the pulse's end
+    assert len(faulty) - hits[0] <= 3
+
+
+def test_heading_consistency_skips_a_window_with_sliding_or_too_long_to_judge():
+    slid = _yaw_pulse(_without_rate_limits(), gain=1.5, beta_deg=12.0)  # beyond model_max_sideslip_rad
+    assert not any(f.heading for f in slid)
+    long = _yaw_pulse(_without_rate_limits(), gain=1.5, straight_s=CFG.heading_max_window_s)
+    assert not any(f.heading for f in long)
+    short = _yaw_pulse(_without_rate_limits(), gain=1.5, straight_s=CFG.heading_max_window_s - 2.0)
+    assert any(f.heading for f in short)
 
 
 def test_frozen_needs_dynamics_elsewhere_and_speed():
@@ -328,6 +372,12 @@ def test_offsets_learnt_in_straight_driving_and_at_standstill_not_in_a_corner():
                      wheel_speed_radps=(0.0,) * 4, p_act_bar=(0.0,) * 4)
     assert o.yaw_rate_applied_radps == cfg.max_yaw_rate_offset_radps
     assert o.yaw_rate_estimate_radps > cfg.max_yaw_rate_offset_radps
+    lrn.reset()
+    for _ in range(200):  # four wheels locked by the brake while the car slides and spins: not at rest
+        o = lrn.step(yaw_rate_radps=45.0 * kit.DEG, ay_mps2=2.4, ax_mps2=-3.5, swa_rad=0.0, v_mps=0.0,
+                     wheel_speed_radps=(0.0,) * 4, p_act_bar=(60.0,) * 4)
+        assert not o.learning
+    assert o.yaw_rate_estimate_radps == 0.0
 
 
 # -- the ECU node's reaction ------------------------------------------------------------------

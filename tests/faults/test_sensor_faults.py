@@ -153,11 +153,6 @@ def campaign(tmp_path_factory):
     return run_campaign(controller="implicit", work_dir=tmp_path_factory.mktemp("sensor"), only=names)
 
 
-# A known gap (ecu/SAFETY.md): no plausibility check catches a yaw-rate gain error while it is
-# present; it is run (nothing unsafe may follow) and its detection is an expected failure below.
-KNOWN_GAPS = {"sensor_yaw_gain_1.5"}
-
-
 def test_every_sensor_fault_is_detected_while_present_nothing_unsafe_ramp_kept(campaign):
     assert [r.fault for r in campaign.cases] == [c.name for c in SENSOR_CASES]
     for case, r in zip(SENSOR_CASES, campaign.cases, strict=True):
@@ -167,19 +162,11 @@ def test_every_sensor_fault_is_detected_while_present_nothing_unsafe_ramp_kept(c
         assert r.lost_frames == 0 and r.unaccounted_frames == 0, r.to_json()
         assert r.max_request_bar <= SUP.p_max_bar
         assert r.extra["ecu_rejected"] == {k: 0 for k in r.extra["ecu_rejected"]}  # every frame was valid
-        if case.name in KNOWN_GAPS:
-            continue
         assert r.detected and r.detected_by == "ESC_Status ESC_Fault_Plausibility", r.to_json()
         assert 0.0 <= r.detection_ms < case.duration_s * 1e3, r.to_json()  # while the fault is there
         assert r.extra["degraded_ticks"] > 0 and r.recovered, r.to_json()
     by = {r.fault: r for r in campaign.cases}
     assert by["sensor_yaw_stuck"].detection_ms <= 200.0  # the frozen-value check's K ticks
-
-
-@pytest.mark.xfail(strict=True, reason="known gap: no plausibility check catches a yaw-rate gain error")
-def test_a_yaw_rate_gain_error_is_detected(campaign):
-    (gain,) = [r for r in campaign.cases if r.fault in KNOWN_GAPS]
-    assert gain.detected
 
 
 def test_the_fault_free_run_of_the_sensor_cases_is_clean(campaign):
