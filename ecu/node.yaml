@@ -12,8 +12,9 @@ supervision:
 
 estimator:
   wheel_radius_m: 0.37          # rolling radius calibrated in the ECU (255/55 R18)
-  spin_tolerance_rel: 0.1       # speed: the mean of the two fastest wheels (at the CG); the fastest is
-  spin_tolerance_mps: 0.5       #   left out when 10 % + 0.5 m/s above the next (a driven wheel spinning up)
+  spin_tolerance_rel: 0.5       # speed: the mean of the two fastest wheels (at the CG); the fastest is
+  spin_tolerance_mps: 1.0       #   left out when 50 % + 1 m/s above the next (a driven wheel spinning up;
+                                #   in an SWD at the limit the fastest runs up to 1 m/s + 33 % above the next)
   track_m: 1.62                 # seed Table 1
   lf_m: 1.10
   lr_m: 1.57

@@ -84,4 +84,4 @@ def test_speed_leaves_out_a_spinning_wheel_and_the_braked_ones():
     # a spinning wheel beside a locked one
     assert est.speed((0.0, w, w, 3.0 * w), 0.0)[0] == pytest.approx(20.0)
     # wheels within the tolerance of each other are all real: the mean of the two fastest
-    assert est.speed((w, w, w, 1.05 * w), 0.0)[0] == pytest.approx(20.5)
+    assert est.speed((w, w, w, 1.3 * w), 0.0)[0] == pytest.approx(23.0)
