@@ -32,7 +32,7 @@ references, each used only where it is valid:
   sideslip, since both wheels of an axle share the lateral velocity): valid for an
   axle whose wheels are unbraked (actual pressure at most ``brake_free_bar``) while
   ``|ay| <= lift_ay_mps2`` (beyond, an inner wheel may lift and keep its spin);
-- the kinematic yaw rate ``ay / (v cos beta) - d beta / dt`` with a fresh optical
+- the kinematic yaw rate ``(ay cos beta - ax sin beta) / v - d beta / dt`` with a fresh optical
   sideslip measurement (exact at any slip), or ``ay / v`` without one, which is off
   by the sideslip rate: valid only in quasi-steady driving (yaw acceleration,
   ay jerk, steering rate and the estimator's sideslip rate over one tick below
@@ -128,7 +128,7 @@ class PlausibilityFlags:
     plausible: bool  # no check failing at this tick (counts towards recovery)
     fault: bool  # latched: set on any check, cleared after M consecutive plausible ticks
     residual_wheels_radps: float  # r - the nearer free-rolling axle's yaw rate; NaN: none / too slow
-    residual_kinematic_radps: float  # r - (ay / (v cos beta) - beta rate); NaN below min_speed_mps
+    residual_kinematic_radps: float  # r - the kinematic yaw rate; NaN below min_speed_mps
     accepted: Accepted  # the rate-limited signals (what the estimator and the controller get)
     # how close this tick came to each alarm (1.0 = at the threshold; NaN: not checked this tick)
     model_ratio: float  # the nearest valid reference's residual over the band
@@ -356,7 +356,7 @@ class PlausibilityMonitor:
         res_w = res_k = model_ratio = steering_ratio = math.nan
         steering = False
         if moving and not sliding:
-            res_k = r - _kinematic_yaw_rate(ay, v_mps, beta, beta_rate)
+            res_k = r - _kinematic_yaw_rate(ay, acc.ax_mps2, v_mps, beta, beta_rate)
             res_w = self._wheel_residual(r, swa, w, p_act_bar, v_mps, ay)
             delta = swa / self.steering_ratio
             l_eff = self.wheelbase_m * (1.0 + self.understeer * v_mps * v_mps)
@@ -522,8 +522,9 @@ class PlausibilityMonitor:
         return out
 
 
-def _kinematic_yaw_rate(ay: float, v: float, beta: float | None, beta_rate: float | None) -> float:
-    """r = ay / (v cos beta) - d beta / dt (the lateral kinematics at the CG, v' tan beta neglected)."""
+def _kinematic_yaw_rate(ay: float, ax: float, v: float, beta: float | None, beta_rate: float | None) -> float:
+    """r = (ay cos beta - ax sin beta) / v - d beta / dt (the acceleration normal to the CG's
+    velocity is v (r + d beta / dt)); ay / v without the sideslip."""
     if beta is None or beta_rate is None:
         return ay / v
-    return ay / (v * math.cos(beta)) - beta_rate
+    return (ay * math.cos(beta) - ax * math.sin(beta)) / v - beta_rate

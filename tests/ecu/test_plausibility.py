@@ -119,13 +119,14 @@ def test_yaw_rate_frozen_before_the_manoeuvre_caught_once_the_car_turns():
     assert first.t_s - 1.5 <= 0.1  # the steer starts at 1.5 s
 
 
-def _step(mon, *, r, ay=0.0, swa=0.0, v=22.0, wheels=None, beta=0.0, p_act=(0.0,) * 4, beta_est=None):
+def _step(mon, *, r, ay=0.0, swa=0.0, v=22.0, wheels=None, beta=0.0, p_act=(0.0,) * 4, beta_est=None, ax=0.0):
     """One tick; ``beta`` the optical sensor's sideslip (deg), or with ``beta_est`` (rad) none: the
     production set, the estimator's sideslip instead."""
     w = wheels if wheels is not None else (60.0, 60.0, 60.0, 60.0)
     return mon.step(
         yaw_rate_dps=r,
         ay_mps2=ay,
+        ax_mps2=ax,
         swa_deg=swa,
         wheel_speed_radps=w,
         p_act_bar=p_act,
@@ -219,6 +220,23 @@ def test_heading_consistency_skips_a_window_with_sliding_or_too_long_to_judge():
     assert not any(f.heading for f in long)
     short = _yaw_pulse(_without_rate_limits(), gain=1.5, straight_s=CFG.heading_max_window_s - 2.0)
     assert any(f.heading for f in short)
+
+
+def test_the_kinematic_reference_holds_under_hard_braking_with_sideslip():
+    """With the optical sensor the kinematic yaw rate is exact at any slip: ay cos beta - ax sin beta
+    = v (r + beta rate); under hard braking at 9.5 deg of sideslip ay / (v cos beta) alone would be
+    off by more than the band."""
+    mon = _without_rate_limits()
+    v, ax, beta, r = 10.0, -9.0, 9.5 * kit.DEG, 0.3
+    ay = (v * r + ax * math.sin(beta)) / math.cos(beta)
+    assert abs(r - ay / (v * math.cos(beta))) > CFG.yaw_tolerance_radps + CFG.yaw_tolerance_rel * r
+    w = v / kit.NODE.estimator.wheel_radius_m
+    tick = {"r": r / kit.DEG, "ay": ay, "ax": ax, "v": v, "beta": beta / kit.DEG, "wheels": (w,) * 4,
+            "p_act": (80.0,) * 4}
+    _step(mon, **tick)  # the first sideslip value: no rate yet
+    for _ in range(3 * CFG.debounce_cycles):
+        f = _step(mon, **tick)
+        assert not f.fault and abs(f.residual_kinematic_radps) < 0.01 and f.model_ratio < 0.1
 
 
 def test_frozen_needs_dynamics_elsewhere_and_speed():
