@@ -108,8 +108,20 @@ def run_under_fire(n: int = N_DATAGRAMS, seconds: float = 3.0, seed: int = 7) ->
         attacker.start()
         report, _ = plant.run_lockstep(0, swa, 80 / 3.6)
         attacker.join()
-        # the run may end before the last datagrams are read: a few more ticks' worth of receiving
-        done.wait(0.3)
+        # the run may end before the last datagrams are read (a receive thread a loaded machine
+        # scheduled late): until every hostile datagram has been counted on both buses, or their
+        # counts stand still for 2 s
+        malformed = n - sent["unknown_id"]
+        counts, still_since = (-1, -1), 0.0
+        for k in range(400):
+            now = (sum(pbus.dropped.values()), sum(ebus.dropped.values()))
+            if now == (malformed, malformed):
+                break
+            if now != counts:
+                counts, still_since = now, k * 0.05
+            elif k * 0.05 - still_since >= 2.0:
+                break
+            done.wait(0.05)
         assert plant.notifier is not None and node.notifier is not None
         alive = all(th.is_alive() for nt in (plant.notifier, node.notifier) for th in nt._readers)  # type: ignore[union-attr]
     finally:
