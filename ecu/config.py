@@ -21,30 +21,27 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from dbc.fieldmeta import meta
+
 DEFAULT_PATH = Path(__file__).with_name("controller.yaml")
-
-
-def _m(unit: str, **bounds: float) -> dict[str, object]:
-    """Field metadata: the unit plus range bounds checked at load time."""
-    return {"unit": unit, **bounds}
 
 
 @dataclass(frozen=True)
 class VehicleConfig:
     """Rigid-body and suspension data of the prediction model (seed Table 1 + roll geometry)."""
 
-    mass_kg: float = field(metadata=_m("kg", gt=0.0))
-    yaw_inertia_kgm2: float = field(metadata=_m("kg m^2", gt=0.0))
-    lf_m: float = field(metadata=_m("m", gt=0.0))
-    lr_m: float = field(metadata=_m("m", gt=0.0))
-    track_m: float = field(metadata=_m("m", gt=0.0))
-    roll_stiffness_front_nmprad: float = field(metadata=_m("Nm/rad", gt=0.0))
-    roll_stiffness_rear_nmprad: float = field(metadata=_m("Nm/rad", gt=0.0))
-    roll_centre_height_front_m: float = field(metadata=_m("m", ge=0.0, lt=2.0))
-    roll_centre_height_rear_m: float = field(metadata=_m("m", ge=0.0, lt=2.0))
-    cg_to_roll_axis_m: float = field(metadata=_m("m", ge=0.0, lt=2.0))
-    gravity_mps2: float = field(metadata=_m("m/s^2", gt=0.0))
-    steering_ratio: float = field(metadata=_m("-", gt=1.0))
+    mass_kg: float = field(metadata=meta("kg", gt=0.0))
+    yaw_inertia_kgm2: float = field(metadata=meta("kg m^2", gt=0.0))
+    lf_m: float = field(metadata=meta("m", gt=0.0))
+    lr_m: float = field(metadata=meta("m", gt=0.0))
+    track_m: float = field(metadata=meta("m", gt=0.0))
+    roll_stiffness_front_nmprad: float = field(metadata=meta("Nm/rad", gt=0.0))
+    roll_stiffness_rear_nmprad: float = field(metadata=meta("Nm/rad", gt=0.0))
+    roll_centre_height_front_m: float = field(metadata=meta("m", ge=0.0, lt=2.0))
+    roll_centre_height_rear_m: float = field(metadata=meta("m", ge=0.0, lt=2.0))
+    cg_to_roll_axis_m: float = field(metadata=meta("m", ge=0.0, lt=2.0))
+    gravity_mps2: float = field(metadata=meta("m/s^2", gt=0.0))
+    steering_ratio: float = field(metadata=meta("-", gt=1.0))
 
     @property
     def wheelbase_m(self) -> float:
@@ -62,75 +59,75 @@ class VehicleConfig:
 class TyreConfig:
     """Simplified Magic Formula (9) and linear friction envelope (10)-(11), per axle."""
 
-    mu_lateral: float = field(metadata=_m("-", gt=0.0, le=2.0))  # Ds = mu_lateral * Fz
-    mu_longitudinal: float = field(metadata=_m("-", gt=0.0, le=2.0))  # Dl = mu_lp * Fz (11)
-    bs_front: float = field(metadata=_m("1/rad", gt=0.0))
-    bs_rear: float = field(metadata=_m("1/rad", gt=0.0))
-    cs_front: float = field(metadata=_m("-", gt=0.0, lt=2.0))
-    cs_rear: float = field(metadata=_m("-", gt=0.0, lt=2.0))
-    cls_front: float = field(metadata=_m("-", ge=0.0, le=2.0))
-    cls_rear: float = field(metadata=_m("-", ge=0.0, le=2.0))
-    fz_min_n: float = field(metadata=_m("N", gt=0.0))
+    mu_lateral: float = field(metadata=meta("-", gt=0.0, le=2.0))  # Ds = mu_lateral * Fz
+    mu_longitudinal: float = field(metadata=meta("-", gt=0.0, le=2.0))  # Dl = mu_lp * Fz (11)
+    bs_front: float = field(metadata=meta("1/rad", gt=0.0))
+    bs_rear: float = field(metadata=meta("1/rad", gt=0.0))
+    cs_front: float = field(metadata=meta("-", gt=0.0, lt=2.0))
+    cs_rear: float = field(metadata=meta("-", gt=0.0, lt=2.0))
+    cls_front: float = field(metadata=meta("-", ge=0.0, le=2.0))
+    cls_rear: float = field(metadata=meta("-", ge=0.0, le=2.0))
+    fz_min_n: float = field(metadata=meta("N", gt=0.0))
 
 
 @dataclass(frozen=True)
 class ReferenceConfig:
     """Reference generation (15)-(19) and the gains of Mz,ref (16)."""
 
-    ax_ref_mps2: float = field(metadata=_m("m/s^2", ge=-15.0, le=0.0))
-    understeer_gradient_rad: float = field(metadata=_m("rad per g", ge=0.0, lt=0.5))  # Kus of (17)
-    ay_max_mps2: float = field(metadata=_m("m/s^2", gt=0.0, le=20.0))
-    cm: float = field(metadata=_m("-", gt=0.0))
-    ck: float = field(metadata=_m("-", gt=0.0))
-    k_e: float = field(metadata=_m("-", ge=0.0))
-    k_alpha_r: float = field(metadata=_m("-", ge=0.0))
-    b_ref: float = field(metadata=_m("-", ge=0.0, le=1.0))
+    ax_ref_mps2: float = field(metadata=meta("m/s^2", ge=-15.0, le=0.0))
+    understeer_gradient_rad: float = field(metadata=meta("rad per g", ge=0.0, lt=0.5))  # Kus of (17)
+    ay_max_mps2: float = field(metadata=meta("m/s^2", gt=0.0, le=20.0))
+    cm: float = field(metadata=meta("-", gt=0.0))
+    ck: float = field(metadata=meta("-", gt=0.0))
+    k_e: float = field(metadata=meta("-", ge=0.0))
+    k_alpha_r: float = field(metadata=meta("-", ge=0.0))
+    b_ref: float = field(metadata=meta("-", ge=0.0, le=1.0))
 
 
 @dataclass(frozen=True)
 class WeightConfig:
     """Weights of the terms of the cost function (14)."""
 
-    r_fx: float = field(metadata=_m("-", ge=0.0))
-    r_mz: float = field(metadata=_m("-", ge=0.0))
-    r_b: float = field(metadata=_m("-", ge=0.0))
-    q_e: float = field(metadata=_m("-", ge=0.0))
-    q_alpha_r: float = field(metadata=_m("-", ge=0.0))
+    r_fx: float = field(metadata=meta("-", ge=0.0))
+    r_mz: float = field(metadata=meta("-", ge=0.0))
+    r_b: float = field(metadata=meta("-", ge=0.0))
+    q_e: float = field(metadata=meta("-", ge=0.0))
+    q_alpha_r: float = field(metadata=meta("-", ge=0.0))
 
 
 @dataclass(frozen=True)
 class ScalingConfig:
     """Scaling factors of (14) and (16), in the unit of the quantity they scale."""
 
-    u_fx_n: float = field(metadata=_m("N", gt=0.0))
-    u_mz_nm: float = field(metadata=_m("Nm", gt=0.0))
-    u_b_n: float = field(metadata=_m("N", gt=0.0))
-    n_e_radps: float = field(metadata=_m("rad/s", gt=0.0))
-    n_alpha_r_rad: float = field(metadata=_m("rad", gt=0.0))
+    u_fx_n: float = field(metadata=meta("N", gt=0.0))
+    u_mz_nm: float = field(metadata=meta("Nm", gt=0.0))
+    u_b_n: float = field(metadata=meta("N", gt=0.0))
+    n_e_radps: float = field(metadata=meta("rad/s", gt=0.0))
+    n_alpha_r_rad: float = field(metadata=meta("rad", gt=0.0))
 
 
 @dataclass(frozen=True)
 class IpoptConfig:
     """IPOPT options the implicit NMPC and the explicit synthesis rely on."""
 
-    tol: float = field(metadata=_m("-", gt=0.0, lt=1e-2))
-    acceptable_tol: float = field(metadata=_m("-", gt=0.0, lt=1.0))
-    max_iter: int = field(metadata=_m("-", ge=1))
-    mu_init: float = field(metadata=_m("-", gt=0.0))  # cold start
-    warm_start_mu_init: float = field(metadata=_m("-", gt=0.0))  # warm start (closed loop)
-    warm_start_bound_push: float = field(metadata=_m("-", gt=0.0, lt=1.0))
-    warm_start_mult_bound_push: float = field(metadata=_m("-", gt=0.0, lt=1.0))
+    tol: float = field(metadata=meta("-", gt=0.0, lt=1e-2))
+    acceptable_tol: float = field(metadata=meta("-", gt=0.0, lt=1.0))
+    max_iter: int = field(metadata=meta("-", ge=1))
+    mu_init: float = field(metadata=meta("-", gt=0.0))  # cold start
+    warm_start_mu_init: float = field(metadata=meta("-", gt=0.0))  # warm start (closed loop)
+    warm_start_bound_push: float = field(metadata=meta("-", gt=0.0, lt=1.0))
+    warm_start_mult_bound_push: float = field(metadata=meta("-", gt=0.0, lt=1.0))
 
 
 @dataclass(frozen=True)
 class OcpConfig:
     """Table 2 settings plus the solver options."""
 
-    ts_s: float = field(metadata=_m("s", gt=0.0, le=0.2))
-    np_steps: int = field(metadata=_m("-", ge=1, le=50))
-    nc_steps: int = field(metadata=_m("-", ge=1, le=50))
-    e_max_dps: float = field(metadata=_m("deg/s", gt=0.0, le=90.0))
-    alpha_r_max_deg: float = field(metadata=_m("deg", gt=0.0, le=30.0))
+    ts_s: float = field(metadata=meta("s", gt=0.0, le=0.2))
+    np_steps: int = field(metadata=meta("-", ge=1, le=50))
+    nc_steps: int = field(metadata=meta("-", ge=1, le=50))
+    e_max_dps: float = field(metadata=meta("deg/s", gt=0.0, le=90.0))
+    alpha_r_max_deg: float = field(metadata=meta("deg", gt=0.0, le=30.0))
     ipopt: IpoptConfig
 
     @property
@@ -146,11 +143,11 @@ class OcpConfig:
 class BrakeConfig:
     """Longitudinal tyre force <-> caliper pressure: F = -p * gain / r (per caliper)."""
 
-    gain_front_nm_per_bar: float = field(metadata=_m("Nm/bar", gt=0.0))
-    gain_rear_nm_per_bar: float = field(metadata=_m("Nm/bar", gt=0.0))
-    wheel_radius_m: float = field(metadata=_m("m", gt=0.0, lt=1.0))
-    p_max_bar: float = field(metadata=_m("bar", gt=0.0, le=300.0))
-    p_deadband_bar: float = field(metadata=_m("bar", ge=0.0, lt=10.0))
+    gain_front_nm_per_bar: float = field(metadata=meta("Nm/bar", gt=0.0))
+    gain_rear_nm_per_bar: float = field(metadata=meta("Nm/bar", gt=0.0))
+    wheel_radius_m: float = field(metadata=meta("m", gt=0.0, lt=1.0))
+    p_max_bar: float = field(metadata=meta("bar", gt=0.0, le=300.0))
+    p_deadband_bar: float = field(metadata=meta("bar", ge=0.0, lt=10.0))
 
     @property
     def f_min_front_n(self) -> float:
@@ -171,7 +168,7 @@ class BrakeConfig:
 class EscConfig:
     """When the controller is allowed to intervene."""
 
-    v_min_mps: float = field(metadata=_m("m/s", gt=0.0))
+    v_min_mps: float = field(metadata=meta("m/s", gt=0.0))
 
 
 @dataclass(frozen=True)

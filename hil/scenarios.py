@@ -47,6 +47,7 @@ from scipy.signal import butter, sosfiltfilt
 
 from dbc import control
 from dbc.bus import open_bus
+from dbc.fieldmeta import meta
 from dbc.secoc import SecOC
 from ecu.config import DEFAULT_PATH as CONTROLLER_CONFIG
 from ecu.config import ControllerConfig
@@ -99,13 +100,13 @@ class RoadSpec:
     """The road of a manoeuvre: friction pattern (shares of the friction level ``mu``) and bank."""
 
     friction: Literal["uniform", "split", "step"] = "uniform"
-    left: float = field(default=1.0, metadata={"gt": 0.0, "le": 2.0, "unit": "-"})
-    right: float = field(default=1.0, metadata={"gt": 0.0, "le": 2.0, "unit": "-"})
+    left: float = field(default=1.0, metadata=meta("-", gt=0.0, le=2.0))
+    right: float = field(default=1.0, metadata=meta("-", gt=0.0, le=2.0))
     step_mode: Literal["distance", "time"] = "distance"
-    step_at: float = field(default=0.0, metadata={"ge": -1.0e4, "le": 1.0e4, "unit": "m or s"})
-    after_left: float = field(default=1.0, metadata={"gt": 0.0, "le": 2.0, "unit": "-"})
-    after_right: float = field(default=1.0, metadata={"gt": 0.0, "le": 2.0, "unit": "-"})
-    bank_deg: float = field(default=0.0, metadata={"ge": -20.0, "le": 20.0, "unit": "deg"})
+    step_at: float = field(default=0.0, metadata=meta("m or s", ge=-1.0e4, le=1.0e4))
+    after_left: float = field(default=1.0, metadata=meta("-", gt=0.0, le=2.0))
+    after_right: float = field(default=1.0, metadata=meta("-", gt=0.0, le=2.0))
+    bank_deg: float = field(default=0.0, metadata=meta("deg", ge=-20.0, le=20.0))
 
     def plant_road(self) -> RoadParams:
         left, right = (1.0, 1.0) if self.friction == "uniform" else (self.left, self.right)
@@ -155,14 +156,14 @@ class AmplitudeSpec:
 class DriverSpec:
     """The path-following driver's preview and reaction (used by the path manoeuvres)."""
 
-    preview_s: float = field(default=0.1, metadata={"ge": 0.0, "le": 5.0, "unit": "s"})
-    preview_min_m: float = field(default=1.0, metadata={"ge": 0.0, "le": 100.0, "unit": "m"})
-    reaction_s: float = field(default=0.1, metadata={"ge": 0.0, "le": 1.0, "unit": "s"})
-    prediction_s: float = field(default=0.1, metadata={"ge": 0.0, "le": 1.0, "unit": "s"})
-    bandwidth_radps: float = field(default=3.0, metadata={"gt": 0.0, "le": 30.0, "unit": "rad/s"})
-    damping: float = field(default=1.3, metadata={"gt": 0.0, "le": 5.0, "unit": "-"})
-    max_rate_dps: float = field(default=800.0, metadata={"gt": 0.0, "le": 3000.0, "unit": "deg/s"})
-    lock_deg: float = field(default=540.0, metadata={"gt": 0.0, "le": 1080.0, "unit": "deg"})
+    preview_s: float = field(default=0.1, metadata=meta("s", ge=0.0, le=5.0))
+    preview_min_m: float = field(default=1.0, metadata=meta("m", ge=0.0, le=100.0))
+    reaction_s: float = field(default=0.1, metadata=meta("s", ge=0.0, le=1.0))
+    prediction_s: float = field(default=0.1, metadata=meta("s", ge=0.0, le=1.0))
+    bandwidth_radps: float = field(default=3.0, metadata=meta("rad/s", gt=0.0, le=30.0))
+    damping: float = field(default=1.3, metadata=meta("-", gt=0.0, le=5.0))
+    max_rate_dps: float = field(default=800.0, metadata=meta("deg/s", gt=0.0, le=3000.0))
+    lock_deg: float = field(default=540.0, metadata=meta("deg", gt=0.0, le=1080.0))
     # given: the optimal-preview driver (hil.driver.PreviewSteer) at these instants after its reaction
     preview_times_s: tuple[float, ...] = ()
 
@@ -187,7 +188,7 @@ class DriverSpec:
 
 
 def _p(unit: str, default: Any, **bounds: float) -> Any:
-    return field(default=default, metadata={"unit": unit, **bounds})
+    return field(default=default, metadata=meta(unit, **bounds))
 
 
 @dataclass(frozen=True)
@@ -322,7 +323,7 @@ class ManoeuvreHeader:
         "straight_noise",
     ]
     description: str
-    speed_kph: float = field(metadata={"gt": 5.0, "le": 250.0, "unit": "km/h"})
+    speed_kph: float = field(metadata=meta("km/h", gt=5.0, le=250.0))
     key_metric: str
     criteria: tuple[Criterion, ...]
     amplitude: AmplitudeSpec | None = None

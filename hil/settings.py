@@ -6,8 +6,8 @@ with a message naming the file, the key and the reason:
 
 - an unknown key, a missing key (fields without a default), a value of the wrong type;
 - a value outside the range the field declares in its metadata:
-  ``field(metadata={"gt": 0.0, "le": 1.0, "unit": "-"})`` with the keys
-  ``gt``, ``ge``, ``lt``, ``le`` (numbers) and ``unit`` (documentation only).
+  ``field(metadata=meta("-", gt=0.0, le=1.0))`` (:func:`dbc.fieldmeta.meta`) with the
+  keys ``gt``, ``ge``, ``lt``, ``le`` (numbers) and ``unit`` (named in the message).
 
 Integers are accepted where a float is expected (YAML writes ``1962`` for a
 float mass); nothing else is coerced.

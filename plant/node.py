@@ -56,6 +56,7 @@ from dbc.contract import (
     sensor_signals,
 )
 from dbc.e2e import CounterCheck, CounterStatus
+from dbc.fieldmeta import meta
 from dbc.link import LinkEnd
 from dbc.secoc import AUTH_ID_OFFSET, Pairing, SecOC, require_node_contract, session_freshness
 from plant.interface import Driver, Measurement, PlantInput
@@ -67,21 +68,17 @@ DEFAULT_PATH = Path(__file__).with_name("node.yaml")
 StopCondition = Callable[[Measurement], bool]
 
 
-def _m(unit: str, **bounds: float) -> dict[str, object]:
-    return {"unit": unit, **bounds}
-
-
 @dataclass(frozen=True)
 class PlantNodeConfig:
     """Settings of the plant process (loaded by the harness from plant/node.yaml)."""
 
-    input_step_s: float = field(metadata=_m("s", ge=1e-4, le=0.01))
-    sensor_period_s: float = field(metadata=_m("s", ge=0.001, le=0.1))
-    tick_period_s: float = field(metadata=_m("s", ge=0.001, le=0.1))
-    record_period_s: float = field(metadata=_m("s", ge=0.001, le=0.1))
+    input_step_s: float = field(metadata=meta("s", ge=1e-4, le=0.01))
+    sensor_period_s: float = field(metadata=meta("s", ge=0.001, le=0.1))
+    tick_period_s: float = field(metadata=meta("s", ge=0.001, le=0.1))
+    record_period_s: float = field(metadata=meta("s", ge=0.001, le=0.1))
     send_sideslip: bool
-    request_timeout_s: float = field(metadata=_m("s", ge=0.005, le=1.0))
-    answer_timeout_s: float = field(metadata=_m("s", ge=0.001, le=60.0))
+    request_timeout_s: float = field(metadata=meta("s", ge=0.005, le=1.0))
+    answer_timeout_s: float = field(metadata=meta("s", ge=0.001, le=60.0))
     sensors: SensorConfig  # the production sensor set's errors (plant/sensors.py)
 
     def __post_init__(self) -> None:

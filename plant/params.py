@@ -19,12 +19,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from dbc.fieldmeta import meta
+
 DEFAULT_PATH = Path(__file__).with_name("vehicle.yaml")
 
 
 def _num(unit: str, default: Any = dataclasses.MISSING, **bounds: float) -> Any:
     """A float field with a unit and range bounds (keys gt/ge/lt/le), optionally with a default."""
-    return field(default=default, metadata={"unit": unit, **bounds})
+    return field(default=default, metadata=meta(unit, **bounds))
 
 
 @dataclass(frozen=True)

@@ -40,50 +40,47 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dbc.fieldmeta import meta
 from plant.interface import Measurement
 
 DEG = math.pi / 180.0
-
-
-def _m(unit: str, **bounds: float) -> dict[str, object]:
-    return {"unit": unit, **bounds}
 
 
 @dataclass(frozen=True)
 class GyroConfig:
     """Yaw-rate gyro of the inertial cluster."""
 
-    noise_rms_dps: float = field(metadata=_m("deg/s", ge=0.0, le=5.0))  # white noise per frame
-    offset_dps: float = field(metadata=_m("deg/s", ge=-20.0, le=20.0))  # constant zero-rate offset
-    drift_dps_per_s: float = field(metadata=_m("deg/s per s", ge=-1.0, le=1.0))  # slow linear drift
-    lsb_dps: float = field(metadata=_m("deg/s", ge=0.0, le=1.0))  # quantisation step (0: none)
+    noise_rms_dps: float = field(metadata=meta("deg/s", ge=0.0, le=5.0))  # white noise per frame
+    offset_dps: float = field(metadata=meta("deg/s", ge=-20.0, le=20.0))  # constant zero-rate offset
+    drift_dps_per_s: float = field(metadata=meta("deg/s per s", ge=-1.0, le=1.0))  # slow linear drift
+    lsb_dps: float = field(metadata=meta("deg/s", ge=0.0, le=1.0))  # quantisation step (0: none)
 
 
 @dataclass(frozen=True)
 class AccelConfig:
     """One accelerometer axis of the inertial cluster."""
 
-    noise_rms_mps2: float = field(metadata=_m("m/s^2", ge=0.0, le=2.0))
-    offset_mps2: float = field(metadata=_m("m/s^2", ge=-2.0, le=2.0))
-    lsb_mps2: float = field(metadata=_m("m/s^2", ge=0.0, le=0.5))
+    noise_rms_mps2: float = field(metadata=meta("m/s^2", ge=0.0, le=2.0))
+    offset_mps2: float = field(metadata=meta("m/s^2", ge=-2.0, le=2.0))
+    lsb_mps2: float = field(metadata=meta("m/s^2", ge=0.0, le=0.5))
 
 
 @dataclass(frozen=True)
 class SteeringSensorConfig:
     """Steering-angle sensor on the column."""
 
-    offset_deg: float = field(metadata=_m("deg", ge=-20.0, le=20.0))  # residual after calibration
-    resolution_deg: float = field(metadata=_m("deg", ge=0.0, le=5.0))
-    rate_resolution_dps: float = field(metadata=_m("deg/s", ge=0.0, le=50.0))
+    offset_deg: float = field(metadata=meta("deg", ge=-20.0, le=20.0))  # residual after calibration
+    resolution_deg: float = field(metadata=meta("deg", ge=0.0, le=5.0))
+    rate_resolution_dps: float = field(metadata=meta("deg/s", ge=0.0, le=50.0))
 
 
 @dataclass(frozen=True)
 class WheelSensorConfig:
     """Active wheel-speed sensor on a tone wheel (each of the four wheels)."""
 
-    teeth: int = field(metadata=_m("-", ge=4, le=200))
-    pitch_error_rms: float = field(metadata=_m("share of a pitch", ge=0.0, le=0.2))  # per tooth
-    standstill_s: float = field(metadata=_m("s", gt=0.0, le=5.0))  # no edge for this long -> 0
+    teeth: int = field(metadata=meta("-", ge=4, le=200))
+    pitch_error_rms: float = field(metadata=meta("share of a pitch", ge=0.0, le=0.2))  # per tooth
+    standstill_s: float = field(metadata=meta("s", gt=0.0, le=5.0))  # no edge for this long -> 0
 
 
 @dataclass(frozen=True)
@@ -91,8 +88,8 @@ class SensorConfig:
     """The production sensor set (``sensors`` in plant/node.yaml)."""
 
     enabled: bool
-    seed: int = field(metadata=_m("-", ge=0))
-    latency_s: float = field(metadata=_m("s", ge=0.0, le=0.1))  # inertial cluster delay, x sensor_period_s
+    seed: int = field(metadata=meta("-", ge=0))
+    latency_s: float = field(metadata=meta("s", ge=0.0, le=0.1))  # inertial cluster delay, x sensor_period_s
     yaw_rate: GyroConfig
     ax: AccelConfig
     ay: AccelConfig

@@ -7,18 +7,19 @@ from typing import Literal
 
 import pytest
 
+from dbc.fieldmeta import meta
 from hil.settings import ConfigError, config_hash, load
 
 
 @dataclass(frozen=True)
 class Brake:
-    gain_nm_per_bar: float = field(metadata={"gt": 0.0, "le": 100.0, "unit": "Nm/bar"})
+    gain_nm_per_bar: float = field(metadata=meta("Nm/bar", gt=0.0, le=100.0))
     limits: tuple[float, float] = (0.0, 180.0)
 
 
 @dataclass(frozen=True)
 class Example:
-    mass_kg: float = field(metadata={"gt": 0.0, "unit": "kg"})
+    mass_kg: float = field(metadata=meta("kg", gt=0.0))
     samples: int = field(metadata={"ge": 1})
     brake: Brake
     mode: Literal["lockstep", "realtime"] = "lockstep"
@@ -105,3 +106,11 @@ def test_config_hash_is_stable_and_sensitive(tmp_path):
     b = load(Example, write(tmp_path, GOOD + "\n# a comment changes nothing\n"))
     c = load(Example, write(tmp_path, GOOD.replace("14.6", "14.7")))
     assert config_hash(a) == config_hash(b) != config_hash(c)
+
+
+def test_field_metadata_keeps_the_bounds_given_and_refuses_a_misspelt_one():
+    assert meta("s", gt=0.0, le=1.0) == {"unit": "s", "gt": 0.0, "le": 1.0}
+    assert meta("-", ge=0) == {"unit": "-", "ge": 0}
+    assert meta("deg") == {"unit": "deg"}
+    with pytest.raises(TypeError, match="lte"):
+        meta("s", lte=1.0)  # type: ignore[call-arg]

@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dbc.fieldmeta import meta
 from ecu.config import ControllerConfig
 from ecu.explicit import artifact, local, merge, mpqp, parallel, zero
 
@@ -59,19 +60,15 @@ LAW_PATH = Path(__file__).with_name("law.json")
 NP = 4
 
 
-def _m(unit: str, **bounds: float) -> dict[str, object]:
-    return {"unit": unit, **bounds}
-
-
 @dataclass(frozen=True)
 class BoxConfig:
     """The full parameter box X (both halves; symmetric in e, alpha_R and delta)."""
 
-    e_max_radps: float = field(metadata=_m("rad/s", gt=0.0))  # |e_psidot| <= this
-    alpha_r_max_rad: float = field(metadata=_m("rad", gt=0.0))  # |alpha_R| <= this
-    v_min_mps: float = field(metadata=_m("m/s", gt=0.0))
-    v_max_mps: float = field(metadata=_m("m/s", gt=0.0))
-    delta_max_rad: float = field(metadata=_m("rad", gt=0.0))  # |delta| <= this (road wheel)
+    e_max_radps: float = field(metadata=meta("rad/s", gt=0.0))  # |e_psidot| <= this
+    alpha_r_max_rad: float = field(metadata=meta("rad", gt=0.0))  # |alpha_R| <= this
+    v_min_mps: float = field(metadata=meta("m/s", gt=0.0))
+    v_max_mps: float = field(metadata=meta("m/s", gt=0.0))
+    delta_max_rad: float = field(metadata=meta("rad", gt=0.0))  # |delta| <= this (road wheel)
 
     @property
     def lo(self) -> tuple[float, ...]:
@@ -86,18 +83,18 @@ class BoxConfig:
 class ToleranceConfig:
     """Tolerances on the error estimates (definitions in ecu.explicit.local)."""
 
-    eps: float = field(metadata=_m("relative cost error", gt=0.0))
-    rho: float = field(metadata=_m("fraction of full braking force", gt=0.0))
-    gamma: float = field(metadata=_m("fraction of slack scaling", gt=0.0))
+    eps: float = field(metadata=meta("relative cost error", gt=0.0))
+    rho: float = field(metadata=meta("fraction of full braking force", gt=0.0))
+    gamma: float = field(metadata=meta("fraction of slack scaling", gt=0.0))
 
 
 @dataclass(frozen=True)
 class MpQpConfig:
     """Options of the exact mp-QP solver (normalised box coordinates, [-1, 1]^4)."""
 
-    r_min: float = field(metadata=_m("-", gt=0.0, lt=0.1))
-    step: float = field(metadata=_m("-", gt=0.0, lt=0.1))
-    max_regions: int = field(metadata=_m("-", ge=1))
+    r_min: float = field(metadata=meta("-", gt=0.0, lt=0.1))
+    step: float = field(metadata=meta("-", gt=0.0, lt=0.1))
+    max_regions: int = field(metadata=meta("-", ge=1))
 
 
 @dataclass(frozen=True)
@@ -105,17 +102,17 @@ class SynthConfig:
     """Settings of the explicit synthesis, loaded from ``ecu/explicit/synth.yaml``."""
 
     box: BoxConfig
-    symmetry_axis: int = field(metadata=_m("-", ge=0, le=3))
+    symmetry_axis: int = field(metadata=meta("-", ge=0, le=3))
     tolerances: ToleranceConfig
-    cost_floor: float = field(metadata=_m("cost units", gt=0.0))
+    cost_floor: float = field(metadata=meta("cost units", gt=0.0))
     min_width: tuple[float, float, float, float]  # smallest box width per parameter (SI)
-    max_depth: int = field(metadata=_m("-", ge=1, le=64))
-    random_points: int = field(metadata=_m("-", ge=0, le=256))
+    max_depth: int = field(metadata=meta("-", ge=1, le=64))
+    random_points: int = field(metadata=meta("-", ge=0, le=256))
     # layer 3's slack covers what merging may add
     merge_tol: float = field(
-        metadata=_m("fraction of full braking force", ge=0.0, le=artifact.MAX_MERGE_TOL)
+        metadata=meta("fraction of full braking force", ge=0.0, le=artifact.MAX_MERGE_TOL)
     )
-    max_box_regions: int = field(metadata=_m("-", ge=1))
+    max_box_regions: int = field(metadata=meta("-", ge=1))
     hessian: str  # "lagrangian" or "cost"
     mpqp: MpQpConfig
 
