@@ -55,6 +55,7 @@ MODE_OFF, MODE_STANDBY, MODE_ACTIVE, MODE_DEGRADED, MODE_FAULT = range(5)  # Esc
 SIDESLIP_VALID = 1  # SensorStatus VALID
 RUN_STOP, RUN_START = 0, 1  # RunState
 RUN_MODE_LOCKSTEP, RUN_MODE_REALTIME = 0, 1  # RunMode
+RUN_INDEX_MODULUS = 65536  # HIL_Run_Index and HIL_Clock_Run are 16 bits: a run's index wraps
 NO_PARTITION, NO_REGION = 1023, 16383  # ESC_Diag: no region of the law
 
 # -- ESC_Status fault bits -------------------------------------------------------------------
@@ -170,6 +171,16 @@ def request_signals(p_bar: tuple[float, ...]) -> dict[str, float]:
 def request_pressures(signals: dict[str, float]) -> Quad:
     """The caliper pressures (FL, FR, RL, RR) of decoded ESC_BrakeRequest signals."""
     return tuple(float(signals[f"ESC_P_Req_{w}"]) for w in WHEELS)  # type: ignore[return-value]
+
+
+def run_marker_signals(index: int, *, start: bool, realtime: bool) -> dict[str, float]:
+    """HIL_Run's signals: START (``start``) or STOP of run ``index`` (its 16-bit index wraps),
+    run in realtime or lockstep."""
+    return {
+        "HIL_Run_Index": index % RUN_INDEX_MODULUS,
+        "HIL_Run_State": RUN_START if start else RUN_STOP,
+        "HIL_Run_Mode": RUN_MODE_REALTIME if realtime else RUN_MODE_LOCKSTEP,
+    }
 
 
 # -- the period ------------------------------------------------------------------------------

@@ -203,6 +203,11 @@ class Firmware:
                 f"but the law artifact in use is {expected_law_hash}: {REBUILD}"
             )
 
+    @property
+    def library(self) -> ctypes.CDLL:
+        """The loaded library, its foreign functions declared (for timing a bare call)."""
+        return self._lib
+
     @staticmethod
     def _check(rc: int, name: str) -> None:
         if rc != 0:

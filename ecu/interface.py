@@ -1,4 +1,4 @@
-"""What the ECU's controller blocks receive and return at every 20 ms tick.
+"""What the ECU's controller blocks receive and return at every tick.
 
 SI units inside; brake pressures in bar at the brake interface. Wheel order:
 FL, FR, RL, RR.
@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from typing import Protocol
+
+from dbc.contract import REQUEST, cycle_time_s
 
 Quad = tuple[float, float, float, float]
 ZERO_QUAD: Quad = (0.0, 0.0, 0.0, 0.0)
@@ -54,9 +56,11 @@ class Controller(Protocol):
 
 
 class PassiveController:
-    """ESC off: never requests pressure."""
+    """ESC off: never requests pressure. It runs at ``period_s``, by default the DBC's
+    ESC_BrakeRequest cycle (the ECU tick)."""
 
-    period_s = 0.02
+    def __init__(self, period_s: float | None = None) -> None:
+        self.period_s = cycle_time_s(REQUEST) if period_s is None else period_s
 
     def reset(self) -> None:
         pass

@@ -52,12 +52,11 @@ from dbc.codec import Codec, SurvivingListener
 from dbc.contract import (
     AUTHENTICATED,
     RUN_MARKER,
-    RUN_MODE_LOCKSTEP,
-    RUN_MODE_REALTIME,
     SESSION,
     PeriodMismatch,
     auth_message,
     check_same_period,
+    run_marker_signals,
 )
 from dbc.secoc import TEST_KEY_PATH, KeyFileError, load_key, session_signals
 from ecu.config import DEFAULT_PATH as CONTROLLER_CONFIG
@@ -361,12 +360,7 @@ class NodeSession:
         """HIL_Run START/STOP of run ``index`` (the 16-bit index of the DBC wraps); after START the
         run's SecOC session (HIL_Session), so that the recording can be verified (dbc.secoc)."""
         assert self.tx_bus is not None
-        mode = RUN_MODE_REALTIME if self.mode == "realtime" else RUN_MODE_LOCKSTEP
-        signals: dict[str, float] = {
-            "HIL_Run_Index": index % 65536,
-            "HIL_Run_State": int(start),
-            "HIL_Run_Mode": mode,
-        }
+        signals = run_marker_signals(index, start=start, realtime=self.mode == "realtime")
         self.tx_bus.send(self.codec.encode(RUN_MARKER, signals))
         if start:
             seed = bytes.fromhex(self.session_seed)

@@ -480,9 +480,6 @@ class RunSpec:
         """The conditions without the controller (runs of one cell are compared)."""
         return (self.scenario, self.mu, self.speed_kph, self.amplitude)
 
-    def with_controller(self, controller: str) -> RunSpec:
-        return replace(self, controller=controller)
-
 
 @dataclass(frozen=True)
 class Check:
@@ -1298,7 +1295,3 @@ def planned_drive_s(manoeuvre: Manoeuvre, speed_kph: float) -> float:
     if kind == "split_mu_braking":
         return float(min(p.lead_s + v / (0.3 * G_MPS2), p.max_s))
     return float(getattr(p, "duration_s", 10.0))
-
-
-def result_json(result: ScenarioResult) -> str:
-    return json.dumps(result.entry(), indent=2)

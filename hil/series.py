@@ -21,12 +21,11 @@ import numpy as np
 from tqdm import tqdm
 
 from dbc.bus import KINDS
-from dbc.control import SCHEDULES
 from dbc.secoc import TEST_KEY_PATH
 from ecu import node as ecu_node
 from hil import controllers, settings
 from hil.closedloop import InProcessLoop, Loop, LoopUnavailable, RunResult, StopCondition
-from hil.harness import BusLoop, sideslip_estimator_error
+from hil.harness import MODES, BusLoop, sideslip_estimator_error
 from hil.r13h import (
     DIRECTIONS,
     Amplitude,
@@ -47,7 +46,6 @@ from hil.testconfig import G_MPS2, SwdSettings, TestSettings
 from plant.params import PlantParams
 
 BUSES = KINDS  # every name dbc.bus opens, and none (the in-process loop)
-MODES = SCHEDULES
 # the parts of a verdict; all but r13h_pass come from the bus recording (null without a bus)
 VERDICT_PARTS = ("r13h_pass", "timing_pass", "pressure_pass", "frames_pass", "faults_pass")
 

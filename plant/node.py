@@ -48,6 +48,7 @@ from dbc.contract import (
     BASE_SENSOR_MESSAGES,
     CLOCK,
     REQUEST,
+    RUN_INDEX_MODULUS,
     SENSOR_MESSAGES,
     STATUS,
     auth_message,
@@ -346,7 +347,8 @@ class PlantNode:
             self._send(name, frame)
 
     def _send_clock(self, tick: int, run: int) -> None:
-        self._send(CLOCK, self.codec.encode(CLOCK, {"HIL_Clock_Tick": tick, "HIL_Clock_Run": run % 65536}))
+        signals: dict[str, float] = {"HIL_Clock_Tick": tick, "HIL_Clock_Run": run % RUN_INDEX_MODULUS}
+        self._send(CLOCK, self.codec.encode(CLOCK, signals))
 
     # -- runs -----------------------------------------------------------------------------
     def _begin(self, run: int, v0_mps: float) -> Measurement:

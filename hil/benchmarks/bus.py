@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dbc.contract import REQUEST, cycle_time_s
 from hil.harness import BusLoop
 
 
@@ -65,8 +66,9 @@ def process_cpu_s(pid: int) -> float | None:
 
 def run(quick: bool) -> dict[str, float | int | None]:
     ticks = 500 if quick else 10_000
+    tick_s = cycle_time_s(REQUEST)  # the ECU tick
     chunk_s = 10.0 if quick else 50.0  # several runs: each is one HIL_Run segment of the log
-    n_runs = max(1, math.ceil(ticks * 0.02 / chunk_s))
+    n_runs = max(1, math.ceil(ticks * tick_s / chunk_s))
     with tempfile.TemporaryDirectory(prefix="brakehil-bench-") as tmp:
         loop = BusLoop("explicit", bus="udp", mode="realtime", record_dir=Path(tmp))
         with loop:
@@ -74,7 +76,7 @@ def run(quick: bool) -> dict[str, float | int | None]:
             ecu_pid, plant_pid = loop.ecu.proc.pid, loop.plant.proc.pid
             steal0, ecu0, plant0 = host_steal_ms(), process_cpu_s(ecu_pid), process_cpu_s(plant_pid)
             for _ in range(n_runs):
-                loop.run(_Coast(ticks * 0.02 / n_runs), v0_mps=80.0 / 3.6)
+                loop.run(_Coast(ticks * tick_s / n_runs), v0_mps=80.0 / 3.6)
             steal1, ecu1, plant1 = host_steal_ms(), process_cpu_s(ecu_pid), process_cpu_s(plant_pid)
         s = loop.summary()
     t = s["timing"]

@@ -97,7 +97,7 @@ def _native(points: np.ndarray, workdir: Path, build_dir: Path = FIRMWARE_DIR / 
 
 
 def _ctypes_us(fw: Firmware, points: np.ndarray) -> float:
-    lib = fw._lib
+    lib = fw.library
     x = (ctypes.c_double * 4)()
     up = (ctypes.c_double * 4)()
     res = EvalT()

@@ -72,7 +72,6 @@ from dbc.contract import (
     MODE_STANDBY,
     REQUEST,
     RUN_MARKER,
-    RUN_MODE_LOCKSTEP,
     RX_DIAG,
     RX_FAULTS,
     SESSION,
@@ -81,6 +80,7 @@ from dbc.contract import (
     PeriodMismatch,
     auth_message,
     request_pressures,
+    run_marker_signals,
 )
 from dbc.secoc import TEST_KEY_PATH, KeyFileError, SecOC, load_key, session_signals
 from ecu.node import EcuNode, required_messages
@@ -566,11 +566,7 @@ class InProcessFaultLoop(_CaseLoop):
         self.close()
 
     def _marker(self, index: int, *, start: bool) -> None:
-        signals: dict[str, float] = {
-            "HIL_Run_Index": index % 65536,
-            "HIL_Run_State": int(start),
-            "HIL_Run_Mode": RUN_MODE_LOCKSTEP,
-        }
+        signals = run_marker_signals(index, start=start, realtime=False)
         self.bench.send(self.codec.encode(RUN_MARKER, signals))
         if start:
             self.bench.send(self.codec.encode(SESSION, session_signals(index, self.session_seed)))
