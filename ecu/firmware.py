@@ -29,8 +29,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_LIB = REPO_ROOT / "firmware_c" / "build" / "libenmpc.so"
 DEFAULT_LAW = Path(__file__).resolve().parent / "explicit" / "law.json"
 LIB_ENV = "BRAKEHIL_FIRMWARE_LIB"
-NP = 4
-NU = 4
+NP, NU = artifact.NP, artifact.NU  # the law's parameters x_p and outputs u
 FLAG_NAMES = {name: bit for name, bit, _ in FLAGS}  # the diagnostics' keys
 REBUILD = "run brakehil codegen && make -C firmware_c"
 

@@ -40,10 +40,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dbc.contract import DEG, WHEELS
 from dbc.fieldmeta import meta
 from plant.interface import Measurement
-
-DEG = math.pi / 180.0
 
 
 @dataclass(frozen=True)
@@ -185,7 +184,6 @@ SENSOR_FAULT_SIGNALS = {
     "swa": ("swa_rad", DEG),
     "wheel_speed": ("", 1.0),
 }
-WHEEL_NAMES = ("FL", "FR", "RL", "RR")
 
 
 @dataclass(frozen=True)
@@ -213,8 +211,8 @@ class SensorFault:
             )
         if (self.kind == "dropout") != (self.signal == "wheel_speed"):
             raise ValueError("sensor fault: dropout is the wheel-speed fault (and its only one)")
-        if self.wheel not in WHEEL_NAMES:
-            raise ValueError(f"sensor fault: wheel {self.wheel!r} (one of {', '.join(WHEEL_NAMES)})")
+        if self.wheel not in WHEELS:
+            raise ValueError(f"sensor fault: wheel {self.wheel!r} (one of {', '.join(WHEELS)})")
         if not (self.duration_s > 0.0 and self.start_s >= 0.0 and math.isfinite(self.value)):
             raise ValueError("sensor fault: duration > 0, start >= 0, a finite value")
 
@@ -267,7 +265,7 @@ class SensorSet:
             self.fault_onset_s = m.t_s
         self.fault_frames += 1
         if f.signal == "wheel_speed":
-            i = WHEEL_NAMES.index(f.wheel)
+            i = WHEELS.index(f.wheel)
             w = out.wheel_speed_radps
             return dataclasses.replace(out, wheel_speed_radps=(*w[:i], 0.0, *w[i + 1 :]))  # type: ignore[arg-type]
         name, si = SENSOR_FAULT_SIGNALS[f.signal]

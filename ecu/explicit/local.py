@@ -51,10 +51,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from ecu import model, references
-from ecu.explicit import mpqp
+from ecu.explicit import artifact, mpqp
 from ecu.ocp import Ocp, OcpSolution
 
-NU = 4
+NU = artifact.NU
 PENALTY_LIN = 100.0  # exact-penalty weight of a hard-row slack (unit: hard_scale newtons), >> any multiplier
 PENALTY_QUAD = 1.0  # keeps the local QP strictly convex in the penalty slacks
 

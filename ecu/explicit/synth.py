@@ -57,7 +57,7 @@ if TYPE_CHECKING:
 
 DEFAULT_PATH = Path(__file__).with_name("synth.yaml")
 LAW_PATH = Path(__file__).with_name("law.json")
-NP = 4
+NP = artifact.NP
 
 
 @dataclass(frozen=True)

@@ -39,18 +39,17 @@ by bisection to 1e-9 of the segment). Each kind reports its largest jump and whe
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
+from dbc.contract import DEG
 from ecu.config import ControllerConfig
 from ecu.explicit import artifact, local, parallel
 from ecu.firmware_abi import FLAG_FALLBACK, FLAG_ZERO_MOVE
 
-DEG = math.pi / 180.0
 # the near-nominal set: (lo, hi) of e (rad/s), alpha_R (rad), v (m/s), delta (rad)
 NOMINAL = ((-2.0 * DEG, 2.0 * DEG), (-1.5 * DEG, 1.5 * DEG), (14.0, 23.0), (-2.5 * DEG, 2.5 * DEG))
 SETS = ("box", "nominal")
