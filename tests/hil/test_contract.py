@@ -17,12 +17,20 @@ from dbc.codec import Codec
 from dbc.contract import (
     FAULT_ORDER,
     OVERRUN_BIT,
+    REQUEST,
+    RUN_MARKER,
+    RUN_MODE_LOCKSTEP,
+    RUN_MODE_REALTIME,
+    RUN_START,
+    RUN_STOP,
     SENSOR_MESSAGES,
     PeriodMismatch,
     check_period,
+    cycle_time_s,
     decode_sensors,
     request_pressures,
     request_signals,
+    run_marker_signals,
     sensor_signals,
 )
 from ecu.interface import BrakeRequest, PassiveController
@@ -85,6 +93,21 @@ def test_request_mapping_is_wheel_ordered():
     }
     assert request_pressures(request_signals(p)) == p
 
+
+
+def test_run_marker_wraps_the_16_bit_run_index_and_names_state_and_mode():
+    codec = Codec()
+    start = run_marker_signals(65536 + 7, start=True, realtime=True)
+    assert start == {"HIL_Run_Index": 7, "HIL_Run_State": RUN_START, "HIL_Run_Mode": RUN_MODE_REALTIME}
+    stop = run_marker_signals(3, start=False, realtime=False)
+    assert stop == {"HIL_Run_Index": 3, "HIL_Run_State": RUN_STOP, "HIL_Run_Mode": RUN_MODE_LOCKSTEP}
+    for signals in (start, stop):  # what the DBC can carry
+        assert codec.decode(codec.encode(RUN_MARKER, signals)).signals == signals
+
+
+def test_the_passive_controller_runs_at_the_dbc_request_cycle_unless_told_otherwise():
+    assert PassiveController().period_s == cycle_time_s(REQUEST)
+    assert PassiveController(period_s=0.01).period_s == 0.01
 
 def test_run_control_lines_round_trip_and_bad_lines_are_answered():
     cmd = control.RunCommand(run=3, t0=12.5, ticks=10, trace="/x/t.npz")
@@ -160,8 +183,7 @@ def test_periods_are_checked_against_the_dbc_naming_both_files(tmp_path):
 
 
 def test_controller_period_checked_by_the_ecu_and_the_harness(tmp_path):
-    ctrl = PassiveController()
-    ctrl.period_s = 0.01  # type: ignore[misc]
+    ctrl = PassiveController(period_s=0.01)
     with pytest.raises(
         PeriodMismatch, match=r"controller's period_s .* = 10 ms, but the ECU tick .* = 20 ms"
     ):
