@@ -10,8 +10,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from dbc.contract import REQUEST, cycle_time_s
-
 Quad = tuple[float, float, float, float]
 ZERO_QUAD: Quad = (0.0, 0.0, 0.0, 0.0)
 
@@ -56,11 +54,9 @@ class Controller(Protocol):
 
 
 class PassiveController:
-    """ESC off: never requests pressure. It runs at ``period_s``, by default the DBC's
-    ESC_BrakeRequest cycle (the ECU tick)."""
+    """ESC off: never requests pressure."""
 
-    def __init__(self, period_s: float | None = None) -> None:
-        self.period_s = cycle_time_s(REQUEST) if period_s is None else period_s
+    period_s = 0.02
 
     def reset(self) -> None:
         pass

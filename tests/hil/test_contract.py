@@ -17,7 +17,6 @@ from dbc.codec import Codec
 from dbc.contract import (
     FAULT_ORDER,
     OVERRUN_BIT,
-    REQUEST,
     RUN_MARKER,
     RUN_MODE_LOCKSTEP,
     RUN_MODE_REALTIME,
@@ -26,7 +25,6 @@ from dbc.contract import (
     SENSOR_MESSAGES,
     PeriodMismatch,
     check_period,
-    cycle_time_s,
     decode_sensors,
     request_pressures,
     request_signals,
@@ -94,7 +92,6 @@ def test_request_mapping_is_wheel_ordered():
     assert request_pressures(request_signals(p)) == p
 
 
-
 def test_run_marker_wraps_the_16_bit_run_index_and_names_state_and_mode():
     codec = Codec()
     start = run_marker_signals(65536 + 7, start=True, realtime=True)
@@ -104,10 +101,6 @@ def test_run_marker_wraps_the_16_bit_run_index_and_names_state_and_mode():
     for signals in (start, stop):  # what the DBC can carry
         assert codec.decode(codec.encode(RUN_MARKER, signals)).signals == signals
 
-
-def test_the_passive_controller_runs_at_the_dbc_request_cycle_unless_told_otherwise():
-    assert PassiveController().period_s == cycle_time_s(REQUEST)
-    assert PassiveController(period_s=0.01).period_s == 0.01
 
 def test_run_control_lines_round_trip_and_bad_lines_are_answered():
     cmd = control.RunCommand(run=3, t0=12.5, ticks=10, trace="/x/t.npz")
@@ -183,7 +176,8 @@ def test_periods_are_checked_against_the_dbc_naming_both_files(tmp_path):
 
 
 def test_controller_period_checked_by_the_ecu_and_the_harness(tmp_path):
-    ctrl = PassiveController(period_s=0.01)
+    ctrl = PassiveController()
+    ctrl.period_s = 0.01  # type: ignore[misc]
     with pytest.raises(
         PeriodMismatch, match=r"controller's period_s .* = 10 ms, but the ECU tick .* = 20 ms"
     ):
