@@ -1,4 +1,4 @@
-"""What the ECU's controller blocks receive and return at every 20 ms tick.
+"""What the ECU's controller blocks receive and return at every tick.
 
 SI units inside; brake pressures in bar at the brake interface. Wheel order:
 FL, FR, RL, RR.

@@ -48,6 +48,7 @@ from dbc.contract import (
     BASE_SENSOR_MESSAGES,
     CLOCK,
     REQUEST,
+    RUN_INDEX_MODULUS,
     SENSOR_MESSAGES,
     STATUS,
     auth_message,
@@ -56,6 +57,7 @@ from dbc.contract import (
     sensor_signals,
 )
 from dbc.e2e import CounterCheck, CounterStatus
+from dbc.fieldmeta import meta
 from dbc.link import LinkEnd
 from dbc.secoc import AUTH_ID_OFFSET, Pairing, SecOC, require_node_contract, session_freshness
 from plant.interface import Driver, Measurement, PlantInput
@@ -67,21 +69,17 @@ DEFAULT_PATH = Path(__file__).with_name("node.yaml")
 StopCondition = Callable[[Measurement], bool]
 
 
-def _m(unit: str, **bounds: float) -> dict[str, object]:
-    return {"unit": unit, **bounds}
-
-
 @dataclass(frozen=True)
 class PlantNodeConfig:
     """Settings of the plant process (loaded by the harness from plant/node.yaml)."""
 
-    input_step_s: float = field(metadata=_m("s", ge=1e-4, le=0.01))
-    sensor_period_s: float = field(metadata=_m("s", ge=0.001, le=0.1))
-    tick_period_s: float = field(metadata=_m("s", ge=0.001, le=0.1))
-    record_period_s: float = field(metadata=_m("s", ge=0.001, le=0.1))
+    input_step_s: float = field(metadata=meta("s", ge=1e-4, le=0.01))
+    sensor_period_s: float = field(metadata=meta("s", ge=0.001, le=0.1))
+    tick_period_s: float = field(metadata=meta("s", ge=0.001, le=0.1))
+    record_period_s: float = field(metadata=meta("s", ge=0.001, le=0.1))
     send_sideslip: bool
-    request_timeout_s: float = field(metadata=_m("s", ge=0.005, le=1.0))
-    answer_timeout_s: float = field(metadata=_m("s", ge=0.001, le=60.0))
+    request_timeout_s: float = field(metadata=meta("s", ge=0.005, le=1.0))
+    answer_timeout_s: float = field(metadata=meta("s", ge=0.001, le=60.0))
     sensors: SensorConfig  # the production sensor set's errors (plant/sensors.py)
 
     def __post_init__(self) -> None:
@@ -349,7 +347,8 @@ class PlantNode:
             self._send(name, frame)
 
     def _send_clock(self, tick: int, run: int) -> None:
-        self._send(CLOCK, self.codec.encode(CLOCK, {"HIL_Clock_Tick": tick, "HIL_Clock_Run": run % 65536}))
+        signals: dict[str, float] = {"HIL_Clock_Tick": tick, "HIL_Clock_Run": run % RUN_INDEX_MODULUS}
+        self._send(CLOCK, self.codec.encode(CLOCK, signals))
 
     # -- runs -----------------------------------------------------------------------------
     def _begin(self, run: int, v0_mps: float) -> Measurement:

@@ -17,12 +17,18 @@ from dbc.codec import Codec
 from dbc.contract import (
     FAULT_ORDER,
     OVERRUN_BIT,
+    RUN_MARKER,
+    RUN_MODE_LOCKSTEP,
+    RUN_MODE_REALTIME,
+    RUN_START,
+    RUN_STOP,
     SENSOR_MESSAGES,
     PeriodMismatch,
     check_period,
     decode_sensors,
     request_pressures,
     request_signals,
+    run_marker_signals,
     sensor_signals,
 )
 from ecu.interface import BrakeRequest, PassiveController
@@ -84,6 +90,16 @@ def test_request_mapping_is_wheel_ordered():
         "ESC_P_Req_RR": 4.0,
     }
     assert request_pressures(request_signals(p)) == p
+
+
+def test_run_marker_wraps_the_16_bit_run_index_and_names_state_and_mode():
+    codec = Codec()
+    start = run_marker_signals(65536 + 7, start=True, realtime=True)
+    assert start == {"HIL_Run_Index": 7, "HIL_Run_State": RUN_START, "HIL_Run_Mode": RUN_MODE_REALTIME}
+    stop = run_marker_signals(3, start=False, realtime=False)
+    assert stop == {"HIL_Run_Index": 3, "HIL_Run_State": RUN_STOP, "HIL_Run_Mode": RUN_MODE_LOCKSTEP}
+    for signals in (start, stop):  # what the DBC can carry
+        assert codec.decode(codec.encode(RUN_MARKER, signals)).signals == signals
 
 
 def test_run_control_lines_round_trip_and_bad_lines_are_answered():
