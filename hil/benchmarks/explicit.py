@@ -27,6 +27,13 @@ whole box (widened by 10 % per side, so the clamping path is timed too) for the 
   block, built and timed in the same run on the same points): what the zero-move certificate
   costs where it does not answer and saves where it does; ``explicit_zero_move_fraction`` and
   ``explicit_box_zero_move_fraction``: the share of each point set layer 0 answers.
+- ``explicit_artifact_eval_us_p50``: one call of the Python reference evaluator
+  (:meth:`ecu.explicit.artifact.Law.evaluate`) on the first points of the same sample.
+- ``explicit_compare_*`` (``brakehil bench --compare FILE``): another law artifact, generated and
+  built in a temporary directory (the committed tables are not touched) and timed in the same
+  run on the same points: its hash, regions, table bytes, worst-case operation count (tree nodes
+  and half-planes), C and Python evaluator figures as above;
+  ``explicit_eval_p50_ratio_vs_compare`` = ``explicit_eval_ns_p50`` / ``explicit_compare_eval_ns_p50``.
 - ``ctypes_call_us_p50``: one ``enmpc_law_evaluate`` through ctypes from Python (what the ECU
   process pays per tick, arguments prepared); ``firmware_step_us_p50``: the whole
   ``FirmwareController.step`` (references, law, pressures, BrakeRequest).
@@ -144,15 +151,31 @@ def _implicit_ms(cfg: ControllerConfig, points: np.ndarray) -> tuple[float, int]
     return float(np.percentile(warm_ms, 50)), failures
 
 
+def _built(
+    gen: codegen.GeneratedLaw, name: str, workdir: Path, same: np.ndarray, box: np.ndarray
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Native timings of generated tables built in ``workdir``/<name>-build: (same sample, box sample)."""
+    gen.write(workdir / f"{name}-gen")
+    _make("bench", workdir / f"{name}-build", workdir / f"{name}-gen")
+    return _native(same, workdir, workdir / f"{name}-build"), _native(box, workdir, workdir / f"{name}-build")
+
+
+def _artifact_us(law: artifact.Law, points: np.ndarray) -> float:
+    """p50 of one Python reference evaluation (:meth:`artifact.Law.evaluate`), in microseconds."""
+    times = []
+    for xp in points:
+        t0 = time.perf_counter_ns()
+        law.evaluate(xp)
+        times.append(time.perf_counter_ns() - t0)
+    return float(np.percentile(times, 50)) / 1e3
+
+
 def _sequential_build(
     law: artifact.Law, workdir: Path, same: np.ndarray, box: np.ndarray
 ) -> dict[str, object]:
     """The same law with the sequential layer 2 (``brakehil codegen --search sequential``), side by side."""
     gen = codegen.generate(law, search="sequential")
-    gen.write(workdir / "seq-gen")
-    _make("bench", workdir / "seq-build", workdir / "seq-gen")
-    a = _native(same, workdir, workdir / "seq-build")
-    b = _native(box, workdir, workdir / "seq-build")
+    a, b = _built(gen, "seq", workdir, same, box)
     return {
         "explicit_seq_table_bytes": gen.stats.table_bytes,
         "explicit_seq_ops_worst": int(a["ops_worst"]),
@@ -169,11 +192,7 @@ def _without_layer0_build(
     if law.zero_move is None:
         return {}
     bare = dataclasses.replace(law, zero_move=None)
-    gen = codegen.generate(bare)
-    gen.write(workdir / "nozero-gen")
-    _make("bench", workdir / "nozero-build", workdir / "nozero-gen")
-    a = _native(same, workdir, workdir / "nozero-build")
-    b = _native(box, workdir, workdir / "nozero-build")
+    a, b = _built(codegen.generate(bare), "nozero", workdir, same, box)
     return {
         "explicit_nozero_law_hash": bare.law_hash,
         "explicit_nozero_eval_ns_p50": a["p50_ns"],
@@ -181,6 +200,32 @@ def _without_layer0_build(
         "explicit_nozero_box_eval_ns_p50": b["p50_ns"],
         "explicit_nozero_box_eval_ns_p99": b["p99_ns"],
         "explicit_nozero_eval_ns_worst_bound": max(a["worst_bound_ns"], b["worst_bound_ns"]),
+    }
+
+
+def compare_build(
+    other: artifact.Law, workdir: Path, same: np.ndarray, box: np.ndarray, python_points: int
+) -> dict[str, object]:
+    """Another law's figures (``explicit_compare_*``), its tables generated and built in ``workdir``."""
+    gen = codegen.generate(other)
+    a, b = _built(gen, "compare", workdir, same, box)
+    return {
+        "explicit_compare_law_hash": other.law_hash,
+        "explicit_compare_regions": other.n_regions,
+        "explicit_compare_partitions": len(other.partitions),
+        "explicit_compare_table_bytes": gen.stats.table_bytes,
+        "explicit_compare_ops_worst": int(a["ops_worst"]),
+        "explicit_compare_ops_worst_nodes": gen.ops.depth_max,
+        "explicit_compare_ops_worst_halfplanes": gen.ops.rows_worst,
+        "explicit_compare_ops_max_seen": int(max(a["ops_max"], b["ops_max"])),
+        "explicit_compare_zero_move": other.zero_move is not None,
+        "explicit_compare_eval_ns_p50": a["p50_ns"],
+        "explicit_compare_eval_ns_p99": a["p99_ns"],
+        "explicit_compare_eval_ns_max": max(a["max_ns"], b["max_ns"]),
+        "explicit_compare_box_eval_ns_p50": b["p50_ns"],
+        "explicit_compare_box_eval_ns_p99": b["p99_ns"],
+        "explicit_compare_eval_ns_worst_bound": max(a["worst_bound_ns"], b["worst_bound_ns"]),
+        "explicit_compare_artifact_eval_us_p50": _artifact_us(other, same[:python_points]),
     }
 
 
@@ -216,16 +261,19 @@ def _mcu(workdir: Path) -> dict[str, object]:
     }
 
 
-def run(quick: bool) -> dict[str, object]:
+def run(quick: bool, compare: artifact.Law | None = None) -> dict[str, object]:
+    """The committed law's figures; with ``compare``, that law's too (``explicit_compare_*``)."""
     if not DEFAULT_LAW.exists():
         return {"explicit_note": "no ecu/explicit/law.json: run brakehil synth, then brakehil codegen"}
-    return measure(DEFAULT_LAW, quick=quick)
+    return measure(DEFAULT_LAW, quick=quick, compare=compare)
 
 
-def measure(law_path: Path, quick: bool) -> dict[str, object]:
-    """All figures for the law artifact at ``law_path`` (the library must be built from it)."""
+def measure(law_path: Path, quick: bool, compare: artifact.Law | None = None) -> dict[str, object]:
+    """All figures for the law artifact at ``law_path`` (the library must be built from it), and
+    for ``compare`` (built in a temporary directory) on the same points in the same run."""
     cfg = load(ControllerConfig, DEFAULT_PATH)
     law = artifact.load(law_path)
+    python_points = 200 if quick else 2000
     _make("all")
     _make("bench")
     fw = Firmware(expected_law_hash=law.law_hash)
@@ -240,6 +288,7 @@ def measure(law_path: Path, quick: bool) -> dict[str, object]:
         b = _native(box, work)
         seq = _sequential_build(law, work, same, box)
         nozero = _without_layer0_build(law, work, same, box)
+        other = compare_build(compare, work, same, box, python_points) if compare is not None else {}
         mcu = _mcu(work)
     implicit_p50, failures = _implicit_ms(cfg, same[: 30 if quick else 300])
     explicit_p50 = a["p50_ns"]
@@ -263,6 +312,7 @@ def measure(law_path: Path, quick: bool) -> dict[str, object]:
         "explicit_box_zero_move_fraction": _zero_fraction(fw, box),
         "explicit_ops_max_seen": int(max(a["ops_max"], b["ops_max"])),
         "explicit_eval_ns_worst_bound": max(a["worst_bound_ns"], b["worst_bound_ns"]),
+        "explicit_artifact_eval_us_p50": _artifact_us(law, same[:python_points]),
         "ctypes_call_us_p50": _ctypes_us(fw, same),
         "firmware_step_us_p50": _step_us(ctl, cfg, same[:500]),
         "explicit_implicit_points": min(len(same), 30 if quick else 300),
@@ -273,5 +323,15 @@ def measure(law_path: Path, quick: bool) -> dict[str, object]:
         "table_storage_bytes": fw.info["storage_bytes"],
         **seq,
         **nozero,
+        **other,
+        **_ratio(explicit_p50, other),
         **mcu,
     }
+
+
+def _ratio(p50_ns: float, other: dict[str, object]) -> dict[str, object]:
+    """``explicit_eval_p50_ratio_vs_compare`` when a compared law was timed."""
+    theirs = other.get("explicit_compare_eval_ns_p50")
+    if not isinstance(theirs, (int, float)) or theirs <= 0:
+        return {}
+    return {"explicit_eval_p50_ratio_vs_compare": p50_ns / theirs}
