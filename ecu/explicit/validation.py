@@ -98,6 +98,8 @@ class ValidationResult:
     law_hash: str
     evaluator: str = "artifact"
     set: str = "box"
+    cost_error_p50: float = float("nan")
+    solution_error_p50: float = float("nan")
     zero_move_points: int = 0  # samples where layer 0 answered (the law gave exactly 0)
     nlp_zero_points: int = 0  # samples where the NLP applies no brake force
     nlp_braking_points: int = 0  # samples where the NLP brakes (some |F| > NLP_BRAKES_N)
@@ -390,8 +392,10 @@ def _summary(
         within_tolerance_fraction=float(np.mean([p.ok for p in points])) if points else float("nan"),
         cost_error_max=stat(eps),
         cost_error_p99=stat(eps, 99.0),
+        cost_error_p50=stat(eps, 50.0),
         solution_error_max=stat(rho),
         solution_error_p99=stat(rho, 99.0),
+        solution_error_p50=stat(rho, 50.0),
         constraint_violation_max=stat(gamma),
         tolerances=dict(law.tolerances),
         nlp_failures=failures,

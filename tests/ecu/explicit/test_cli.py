@@ -138,6 +138,9 @@ def test_validate_of_the_c_tables_reports_interventions_and_jumps(tmp_path, caps
     assert res["missed_interventions"] == 0 and res["nuisance_max_bar"] >= 0.0
     for key in ("solution_error_p99", "solution_error_max", "cost_error_p99", "cost_error_max"):
         assert res[key] >= 0.0
+    for kind in ("solution_error", "cost_error"):  # a cost error may be -1e-8: IPOPT's tolerance
+        assert res[f"{kind}_p50"] <= res[f"{kind}_p99"] <= res[f"{kind}_max"]
+    assert res["solution_error_p50"] >= 0.0
     assert set(res["jumps"]) == {"e0", "partition_faces", "zero_layer"}
     assert res["jump_max"] == max(j["max"] for j in res["jumps"].values())
     assert res["jump_where"]["kind"] in res["jumps"] and len(res["jump_where"]["x_minus"]) == 4
