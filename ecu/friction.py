@@ -10,10 +10,12 @@ each a statement about the road that the measured signals support:
   raise the bound). ``mu`` never sits below it.
 - **Saturated tyres** (lateral, any speed above ``min_speed_mps``): the car delivers
   less lateral acceleration than the linear single-track model asks for at the
-  measured speed and road-wheel angle (``|ay| < saturation_ratio * |ay_linear|``:
-  the front axle is at its limit), or its sideslip grows (``|ay / v - r| >
-  sideslip_rate_radps``: the rear axle is). The tyres then deliver nearly their
-  peak, so ``mu`` moves to ``utilised / peak_share`` with the time constant
+  measured speed and road-wheel angle (``|ay| < saturation_ratio * |ay_linear|``
+  while ``|ay|`` is at least ``plateau_share`` of its highest over the last
+  ``plateau_window_s``: the front axle is at its limit; a car whose ``|ay|`` falls
+  behind an unwinding steer lags the model without any tyre at its limit), or its
+  sideslip grows (``|ay / v - r| > sideslip_rate_radps``: the rear axle is). The
+  tyres then deliver nearly their peak, so ``mu`` moves to ``utilised / peak_share`` with the time constant
   ``tau_saturated_s``, downwards or upwards.
 - **Slipping braked wheels**: a wheel whose brake pressure exceeds
   ``min_pressure_bar`` and whose longitudinal slip exceeds ``slip_threshold`` is at
@@ -37,6 +39,7 @@ it is 0 until the first excitation.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
@@ -93,6 +96,8 @@ class FrictionEstimator:
         self._departed = 0
         self._episode_peak = 0.0  # the highest utilised friction of the saturation under way
         self._peak_age = 0  # ticks since it last rose
+        window = max(1, round(self.config.plateau_window_s / self.period_s))
+        self._ay_recent: deque[float] = deque(maxlen=window)  # |ay| of the last plateau_window_s
 
     def step(self, s: SensorData) -> FrictionEstimate:
         c, dt = self.config, self.period_s
@@ -174,9 +179,16 @@ class FrictionEstimator:
             r += h * (veh.lf_m * fyf - veh.lr_m * fyr + mz) / veh.yaw_inertia_kgm2
             ay_lin = (fyf + fyr) / veh.mass_kg
         self._vy, self._r = vy, r
+        ay = abs(s.ay_mps2)
+        self._ay_recent.append(ay)
         if abs(ay_lin) < c.min_ay_linear_mps2:
             return 1.0
-        q = min(abs(s.ay_mps2) / abs(ay_lin), 1.0)
+        q = 1.0
+        # the front axle at its limit delivers nearly the highest lateral acceleration of the last
+        # plateau_window_s; a car whose |ay| has fallen well below it follows a falling demand with
+        # its own lag (the steer unwinding), it is not short of grip
+        if ay >= c.plateau_share * max(self._ay_recent):
+            q = min(ay / abs(ay_lin), 1.0)
         if s.yaw_rate_radps * r > 0.0 and abs(s.yaw_rate_radps) > abs(r):
             q = min(q, abs(r) / abs(s.yaw_rate_radps))
         return q

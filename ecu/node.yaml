@@ -108,6 +108,11 @@ friction:                       # road-friction estimator (ecu/friction.py); mu:
   # (C = 1.35) a ratio of 0.7 is reached at 0.81 of the peak force, so transients and the moderate
   # nonlinearity below 0.6 g on a dry road (ratios 0.8-0.9) do not count as saturation.
   saturation_ratio: 0.7
+  # ... while it delivers at least 80 % of its highest |ay| of the last 0.5 s (a plateau): when the
+  # steer unwinds, the car's |ay| follows the falling demand with a lag and falls short of the
+  # model's without any tyre at its limit
+  plateau_share: 0.8
+  plateau_window_s: 0.5
   debounce_ticks: 3               # 60 ms of shortfall in a row
   peak_share: 0.95                # a saturated car's highest utilised friction is 95 % of the road's peak
   tau_saturated_s: 0.1            # the estimate follows a saturation within a few ticks

@@ -136,6 +136,8 @@ class FrictionConfig:
     debounce_ticks: int = field(metadata=_m("ECU cycles", ge=1, le=50))  # departures in a row
     min_ay_linear_mps2: float = field(metadata=_m("m/s^2", gt=0.0, le=10.0))  # excitation to judge
     saturation_ratio: float = field(metadata=_m("-", gt=0.0, lt=1.0))  # |ay| / |ay_linear| below
+    plateau_share: float = field(metadata=_m("-", ge=0.0, le=1.0))  # |ay| / its recent peak at least
+    plateau_window_s: float = field(metadata=_m("s", gt=0.0, le=5.0))  # that recent peak's window
     peak_share: float = field(metadata=_m("-", gt=0.5, le=1.0))  # utilised / peak in a deep saturation
     tau_saturated_s: float = field(metadata=_m("s", gt=0.0, le=5.0))  # move to a saturated value
     min_pressure_bar: float = field(metadata=_m("bar", ge=0.0, le=100.0))  # a braked wheel

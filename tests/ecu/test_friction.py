@@ -95,6 +95,16 @@ def test_no_saturation_in_moderate_driving_on_a_dry_road(monkeypatch):
         assert all(e.mu == CFG.nominal_mu for e in est), scenario  # the dry default is kept
 
 
+def test_a_dry_car_following_its_unwinding_steer_is_not_saturated(monkeypatch):
+    """At the end of a sine with dwell the car's |ay| follows the falling demand with a lag and falls
+    short of the linear model's without any tyre at its limit: the dry default is kept at 1.5A (0.49 g
+    of a road that offers about 1 g); on the ISO lane change the estimate stays near the dry road."""
+    _, est = run(monkeypatch, "swd", 1.0, 1.5)
+    assert all(e.mu == CFG.nominal_mu for e in est)
+    _, est = run(monkeypatch, "double_lane_change", 1.0)
+    assert min(e.mu for e in est) >= 0.8
+
+
 def test_a_step_to_low_friction_is_found_at_the_next_saturation(monkeypatch):
     road = RoadSpec(friction="step", step_mode="time", step_at=0.5, after_left=0.3, after_right=0.3)
     t, est = run(monkeypatch, "swd", 1.0, 3.0, road=road)
