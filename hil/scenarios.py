@@ -193,10 +193,16 @@ def _p(unit: str, default: Any, **bounds: float) -> Any:
 
 @dataclass(frozen=True)
 class SwdParams:
-    """R13-H sine with dwell (the profile of ``hil/r13h.yaml``), amplitude in multiples of A."""
+    """R13-H sine with dwell (the profile of ``hil/r13h.yaml``), amplitude in multiples of A.
+    ``a_deg`` None: the A of ``hil/r13h.yaml`` (``campaign.a_deg``, the plant's SUV), the one the
+    fault campaign steers with too."""
 
-    a_deg: float = _p("deg", 24.5, gt=0.0, le=100.0)
+    a_deg: float | None = _p("deg", None, gt=0.0, le=100.0)
     direction: Literal["left", "right"] = "left"
+
+    def a_of(self, test: TestSettings) -> float:
+        """A in degrees: this manoeuvre's own, else the test settings'."""
+        return test.campaign.a_deg if self.a_deg is None else self.a_deg
 
 
 @dataclass(frozen=True)
@@ -881,7 +887,7 @@ def steering_metrics(ts: Timeseries, window: np.ndarray) -> dict[str, float | No
 def _run_swd(ctx: _Context) -> Outcome:
     p: SwdParams = ctx.manoeuvre.params
     test = ctx.test
-    amp_deg = ctx.amplitude * p.a_deg
+    amp_deg = ctx.amplitude * p.a_of(test)
     profile: SwdProfile = swd_profile(test.swd, test.criteria, amp_deg, p.direction)
     ts = ctx.drive(Driver(OpenLoopSteer(profile, ctx.dt), profile.duration_s))
     m: dict[str, float | None] = {"r13h_pass": 0.0, "J1_pct": None, "J2_pct": None}
@@ -1278,7 +1284,7 @@ def planned_drive_s(manoeuvre: Manoeuvre, speed_kph: float) -> float:
     test = _defaults()[1]
     kind = manoeuvre.header.kind
     if kind == "swd":
-        return swd_profile(test.swd, test.criteria, p.a_deg, p.direction).duration_s
+        return swd_profile(test.swd, test.criteria, p.a_of(test), p.direction).duration_s
     if kind == "sis":
         return sis_profile(test.sis, p.direction).duration_s
     if kind == "steady_state":

@@ -20,6 +20,7 @@ from tests.scenarios.conftest import TINY, write_manoeuvre
 
 NAMES = {
     "swd",
+    "swd_right",
     "sis",
     "steady_0.3g",
     "steady_0.5g",
@@ -43,6 +44,19 @@ def test_library_has_every_manoeuvre_and_each_loads() -> None:
         assert m.relative == (name in NO_INTERVENTION), name
     split = lib["split_mu_braking"].header.road.plant_road()
     assert (split.friction_left, split.friction_right) == (1.0, 0.2)
+
+
+def test_swd_series_both_directions_with_the_test_settings_a() -> None:
+    """R13-H drives each direction: swd (counter-clockwise first) and swd_right differ only there,
+    and both steer with the A of hil/r13h.yaml unless the file gives its own."""
+    lib = scenarios.library()
+    left, right = lib["swd"], lib["swd_right"]
+    assert (left.params.direction, right.params.direction) == ("left", "right")
+    assert replace(right.params, direction="left") == left.params
+    assert replace(right.header, name="swd", description=left.header.description) == left.header
+    test = scenarios._defaults()[1]
+    assert left.params.a_deg is None and left.params.a_of(test) == test.campaign.a_deg
+    assert replace(left.params, a_deg=30.0).a_of(test) == 30.0
 
 
 @pytest.mark.parametrize(
