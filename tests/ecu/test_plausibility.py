@@ -26,6 +26,9 @@ from hil.r13h import SisProfile
 CFG = kit.NODE.plausibility
 M = kit.NODE.supervision.recovery_cycles
 SERIES = [1.5 + 0.5 * i for i in range(11)]  # 1.5A .. 6.5A
+# The implicit NMPC's runs cost ~10x the passive car's: the default suite takes every other step of
+# its series (the ends and the dwell-braking amplitudes); the slow suite every step.
+SERIES_SAMPLED = SERIES[::2]
 
 
 def _controller_or_skip(name: str) -> None:
@@ -36,9 +39,16 @@ def _controller_or_skip(name: str) -> None:
 
 
 @pytest.mark.parametrize("direction", ["left", "right"])
-@pytest.mark.parametrize("controller", ["passive", "implicit"])
-def test_no_false_alarm_over_the_swd_series(controller, direction):
-    for a in SERIES:
+@pytest.mark.parametrize(
+    ("controller", "series"),
+    [
+        pytest.param("passive", SERIES, id="passive"),
+        pytest.param("implicit", SERIES_SAMPLED, id="implicit-sampled"),
+        pytest.param("implicit", SERIES[1::2], marks=pytest.mark.slow, id="implicit-rest"),
+    ],
+)
+def test_no_false_alarm_over_the_swd_series(controller, series, direction):
+    for a in series:
         ticks, _ = kit.swd_run(controller, a, direction)
         m = kit.margins(ticks)
         assert kit.alarms(ticks) == 0, (controller, direction, a, m)
