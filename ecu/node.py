@@ -364,6 +364,9 @@ class EcuNode:
         require_node_contract(self.codec, authenticated=secoc is not None)
         self.required = required_messages(config)
         self._clock_sink: ClockSink | None = None  # set by the lockstep schedule; realtime ignores the clock
+        # held while a clock frame ticks the node in the receive thread: the lockstep schedule ends
+        # only after the tick in progress has recorded itself (its answer is on the bus already)
+        self._clock_lock = threading.RLock()
         self.secoc = secoc  # authenticator frames (dbc.secoc): verified on receipt, sent after requests
         self.rx = RxSupervisor(self.codec, on_clock=self._on_clock, secoc=secoc, echoes=transport_echoes(bus))
         self.estimator = Estimator(config.estimator, config.period_s)
@@ -394,9 +397,10 @@ class EcuNode:
             self.notifier = can.Notifier(self.bus, [self.rx], timeout=0.05)
 
     def _on_clock(self, tick: int) -> None:
-        sink = self._clock_sink
-        if sink is not None:
-            sink(tick, time.monotonic())
+        with self._clock_lock:
+            sink = self._clock_sink
+            if sink is not None:
+                sink(tick, time.monotonic())
 
     def tick_on_clock(self) -> None:
         """Lockstep without a thread: every valid HIL_Clock frame ticks the node inside the receive
@@ -675,7 +679,8 @@ class EcuNode:
         try:
             stop.wait()
         finally:
-            self._clock_sink = None
+            with self._clock_lock:  # a tick in progress finishes (and is in the trace) first
+                self._clock_sink = None
 
     def run_realtime(self, stop: threading.Event, t0_monotonic: float, n_ticks: int | None) -> None:
         """Tick at ``t0 + k * period + phase`` (absolute: lateness never accumulates).

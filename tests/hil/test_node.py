@@ -382,3 +382,42 @@ def test_plant_releases_the_brakes_when_requests_stop():
     assert applied[t < last_request_t].max() == 80.0
     assert np.all(applied[t >= last_request_t + timeout + 1e-9] == 0.0)  # released by the request timeout
     assert report.failsafe_steps > 0 and p_act[-1].max() < 0.5 and p_act.max() > 30.0
+
+
+class HeldTick(ConstantController):
+    """Its first step signals ``entered`` and returns only after ``release``: a tick still running
+    in the receive thread when the harness ends the run."""
+
+    def __init__(self) -> None:
+        super().__init__((30.0, 30.0, 0.0, 0.0))
+        self.entered, self.release = threading.Event(), threading.Event()
+
+    def step(self, sensors: SensorData) -> BrakeRequest:
+        self.entered.set()
+        self.release.wait()
+        return super().step(sensors)
+
+
+def test_lockstep_ends_only_after_the_tick_in_progress_is_recorded():
+    """The stop of a lockstep run waits for a tick that a clock frame started in the receive
+    thread: its answer is on the bus already, so its record must be in the run's trace."""
+    controller = HeldTick()
+    node, _, veh = make_node(controller)
+    veh.cycle()
+    stop = threading.Event()
+    worker = threading.Thread(target=node.run_lockstep, args=(stop,), daemon=True)
+    worker.start()
+    clock = Codec().encode("HIL_Clock", {"HIL_Clock_Tick": 7, "HIL_Clock_Run": node.run_index})
+    rx = threading.Thread(target=node.rx.on_message_received, args=(clock,), daemon=True)
+    rx.start()
+    assert controller.entered.wait(60.0)
+    stop.set()
+    ended = threading.Event()
+    joiner = threading.Thread(target=lambda: (worker.join(), ended.set()), daemon=True)
+    joiner.start()
+    assert not ended.wait(0.5)  # the schedule does not end under the running tick
+    controller.release.set()
+    joiner.join()
+    rx.join()
+    assert [r.tick for r in node.records] == [7]
+    assert node.records[-1].p_req_bar[:2] == (30.0, 30.0)
