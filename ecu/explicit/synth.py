@@ -41,7 +41,7 @@ import hashlib
 import json
 import math
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -546,7 +546,7 @@ def synthesize(
     ccfg: ControllerConfig,
     scfg: SynthConfig,
     config_hash: str,
-    run_map: Callable[[Callable[..., BoxResult], list[tuple]], Iterable[BoxResult]] | None = None,
+    run_map: parallel.RunMap | None = None,
     checkpoint: Path | None = None,
     progress: Callable[[int, int, str], None] | None = None,
     max_boxes: int | None = None,
@@ -554,59 +554,80 @@ def synthesize(
 ) -> tuple[artifact.Law | None, SynthReport]:
     """Run the synthesis; returns the law (None when stopped by ``max_boxes``) and a report.
 
-    ``run_map(fn, argument_tuples)`` evaluates boxes and yields results as they complete, in any
-    order (see :mod:`ecu.explicit.parallel`); the default evaluates in this process.
+    ``run_map(fn, argument_tuples, expand)`` evaluates boxes and yields results as they complete,
+    in any order, starting the evaluations ``expand(result)`` returns as soon as a result is in (see
+    :mod:`ecu.explicit.parallel`); the default evaluates in this process. The law does not depend
+    on the order (every box is keyed by its path in the tree).
     ``progress(done, total, note)``, if given, is called after every box (evaluated or taken
     from the checkpoint) and whenever splits add boxes: ``total`` is the number of boxes known
     so far, ``note`` the boxes still queued in the current level and the worst accepted error.
     """
     t0 = time.perf_counter()
-    inner, pending = initial_partition(ccfg, scfg)
+    inner, initial = initial_partition(ccfg, scfg)
     ck = Checkpoint(checkpoint, config_hash)
     full_lo, full_hi = scfg.box.lo, scfg.box.hi
     leaves: dict[str, BoxResult] = {}
-    evaluated = from_ck = 0
-    total = len(pending)
+    boxes: dict[str, Box] = {b.path: b for b in initial}
+    count = {"evaluated": 0, "from_ck": 0, "submitted": 0, "total": len(initial)}
     worst_seen = 0.0
-    run_map = run_map or parallel.serial
-    boxes: dict[str, Box] = {b.path: b for b in pending}
     stopped = False
-    while pending:
-        todo = [b for b in pending if b.path not in ck.done]
-        for b in pending:
-            if b.path in ck.done:
-                from_ck += 1
-        results: list[BoxResult] = [ck.done[b.path] for b in pending if b.path in ck.done]
-        if max_boxes is not None and evaluated + len(todo) > max_boxes:
-            todo = todo[: max(0, max_boxes - evaluated)]
-            stopped = True
-        if progress is not None:
-            progress(evaluated + from_ck, total, f"queued {len(todo)}")
-        for n_done, r in enumerate(
-            run_map(evaluate_box, [(b, ccfg, scfg, full_lo, full_hi) for b in todo]), 1
-        ):
-            ck.add(r)
-            evaluated += 1
-            results.append(r)
-            if progress is not None:
-                if r.accepted and math.isfinite(r.worst):
-                    worst_seen = max(worst_seen, r.worst)
-                note = f"queued {len(todo) - n_done}, worst accepted {worst_seen:.3f}"
-                progress(evaluated + from_ck, total, note)
-        if stopped:
-            break
-        nxt = []
-        for r in sorted(results, key=lambda r: r.path):
+
+    def settle(done: list[BoxResult]) -> list[Box]:
+        """Record finished boxes: a leaf, or its split and two children; the children not in the
+        checkpoint are returned for evaluation (those in it are settled at once, recursively)."""
+        todo: list[Box] = []
+        while done:
+            r = done.pop()
             box = boxes[r.path]
             if r.accepted:
                 leaves[r.path] = r
-            else:
-                left, right, s = box.halves(r.axis)
-                inner[r.path] = (r.axis, s)
-                boxes[left.path], boxes[right.path] = left, right
-                nxt += [left, right]
-        total += len(nxt)
-        pending = nxt
+                continue
+            left, right, s = box.halves(r.axis)
+            inner[r.path] = (r.axis, s)
+            for child in (left, right):
+                boxes[child.path] = child
+                count["total"] += 1
+                if child.path in ck.done:
+                    count["from_ck"] += 1
+                    done.append(ck.done[child.path])
+                else:
+                    todo.append(child)
+        return todo
+
+    def submit(todo: list[Box]) -> list[tuple]:
+        """The evaluations to start (up to ``max_boxes`` in all)."""
+        nonlocal stopped
+        if max_boxes is not None and count["submitted"] + len(todo) > max_boxes:
+            todo = todo[: max(0, max_boxes - count["submitted"])]
+            stopped = True
+        count["submitted"] += len(todo)
+        return [(b, ccfg, scfg, full_lo, full_hi) for b in todo]
+
+    def note() -> str:
+        flying = count["submitted"] - count["evaluated"]
+        return f"queued {flying}, worst accepted {worst_seen:.3f}"
+
+    def finished(r: BoxResult) -> list[tuple]:
+        """A box evaluated: checkpoint it, settle it, and start its children at once (no round
+        of boxes waits for its slowest member, so every worker stays busy)."""
+        nonlocal worst_seen
+        ck.add(r)
+        count["evaluated"] += 1
+        if r.accepted and math.isfinite(r.worst):
+            worst_seen = max(worst_seen, r.worst)
+        more = submit(settle([r]))
+        if progress is not None:
+            progress(count["evaluated"] + count["from_ck"], count["total"], note())
+        return more
+
+    from_checkpoint = [ck.done[b.path] for b in initial if b.path in ck.done]
+    count["from_ck"] += len(from_checkpoint)
+    first = submit([b for b in initial if b.path not in ck.done] + settle(from_checkpoint))
+    if progress is not None:
+        progress(count["from_ck"], count["total"], note())
+    for _ in (run_map or parallel.serial)(evaluate_box, first, finished):
+        pass
+    evaluated, from_ck = count["evaluated"], count["from_ck"]
     wall = time.perf_counter() - t0
     if stopped:
         cpu = sum(r.cpu_s for r in ck.done.values())
