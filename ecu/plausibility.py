@@ -207,6 +207,28 @@ class _HeadingWindow:
     slid: bool = False  # the car slid (beyond model_max_sideslip_rad) within the window
 
 
+@dataclass(frozen=True, slots=True)
+class _Tick:
+    """One tick's accepted signals (SI, less the applied offsets) and driving state."""
+
+    r: float  # yaw rate (rad/s)
+    ay: float
+    ax: float
+    swa: float  # steering-wheel angle (rad)
+    w: Quad  # wheel speeds (rad/s)
+    p_act_bar: Quad
+    v: float  # the speed estimate
+    moving: bool  # v >= min_speed_mps
+    quiet: bool  # quasi-steady for quiet_cycles ticks
+    unbraked: bool  # no caliper above brake_free_bar
+    beta: float | None  # the sideslip sensor's fresh value (None: none)
+    beta_rate: float | None  # its rate over the last tick (None: unknown)
+    sliding: bool  # a sideslip (sensor now or last tick, or estimator) beyond model_max_sideslip_rad
+    inertial_fresh: bool
+    steering_fresh: bool
+    wheels_fresh: bool
+
+
 class PlausibilityMonitor:
     """``step(...)`` once per ECU tick with the latest decoded signals and which are fresh."""
 
@@ -283,155 +305,61 @@ class PlausibilityMonitor:
         less the applied offsets); ``beta_est_rad`` the estimator's sideslip at the last tick
         (with the sensor's, what tells a sliding car). A message that is not fresh this tick (lost, late) adds
         nothing: its timeout is the frame supervision's job."""
-        c, dt = self.config, self.period_s
-        moving = v_mps >= c.min_speed_mps
-        if inertial_fresh:
-            self._yaw.step(yaw_rate_dps, (ay_mps2, swa_deg * DEG))
-            self._ay.step(ay_mps2, (yaw_rate_dps * DEG, swa_deg * DEG))
-        if steering_fresh:
-            self._swa.step(swa_deg, (yaw_rate_dps * DEG, ay_mps2))
-        frozen_yaw = (
-            moving
-            and self._yaw.count >= c.frozen_yaw_rate_frames
-            and (self._yaw.span(0) > c.activity_ay_mps2 or self._yaw.span(1) > c.activity_swa_rad)
+        moving = v_mps >= self.config.min_speed_mps
+        frozen_yaw, frozen_ay, frozen_swa = self._frozen_checks(
+            yaw_rate_dps,
+            ay_mps2,
+            swa_deg,
+            moving=moving,
+            inertial_fresh=inertial_fresh,
+            steering_fresh=steering_fresh,
         )
-        frozen_ay = (
-            moving
-            and self._ay.count >= c.frozen_ay_frames
-            and (self._ay.span(0) > c.activity_yaw_rate_radps or self._ay.span(1) > c.activity_swa_rad)
+        limited, rate, rate_ratio = self._rate_limits(
+            yaw_rate_dps,
+            ay_mps2,
+            ax_mps2,
+            swa_deg,
+            wheel_speed_radps,
+            moving=moving,
+            inertial_fresh=inertial_fresh,
+            steering_fresh=steering_fresh,
+            wheels_fresh=wheels_fresh,
         )
-        frozen_swa = (
-            moving
-            and self._swa.count >= c.frozen_swa_frames
-            and self._swa.span(0) > c.activity_yaw_rate_radps
-            and self._swa.span(1) > c.activity_ay_mps2
-        )
-
-        # rate-of-change limits: the accepted values
-        limited = False
-        slews = (self._slew_yaw, self._slew_ay, self._slew_ax, self._slew_swa, *self._slew_wheels)
-        for slew in slews:
-            slew.ratio = 0.0
-        if inertial_fresh:
-            limited |= self._slew_yaw.step(yaw_rate_dps)
-            limited |= self._slew_ay.step(ay_mps2)
-            limited |= self._slew_ax.step(ax_mps2)
-        if steering_fresh:
-            limited |= self._slew_swa.step(swa_deg)
-        if wheels_fresh:
-            for slew, wheel in zip(self._slew_wheels, wheel_speed_radps, strict=True):
-                limited |= slew.step(wheel)
-        self._limited.append(limited and moving)
-        rate_ratio = max(slew.ratio for slew in slews)
-        rate = sum(self._limited) >= c.rate_fault_count
         acc = self._accepted(yaw_rate_dps, ay_mps2, ax_mps2, swa_deg, wheel_speed_radps)
-
-        off_r = offsets.yaw_rate_applied_radps if offsets is not None else 0.0
-        off_a = offsets.ay_applied_mps2 if offsets is not None else 0.0
-        r = acc.yaw_rate_dps * DEG - off_r
-        ay = acc.ay_mps2 - off_a
-        swa = acc.swa_deg * DEG
-        w = acc.wheel_speed_radps
-        quiet_now = self._prev is not None and (
-            abs(r - self._prev[0]) <= c.quiet_yaw_accel_radps2 * dt
-            and abs(ay - self._prev[1]) <= c.quiet_ay_jerk_mps3 * dt
-            and abs(swa - self._prev[2]) <= c.quiet_swa_rate_radps * dt
+        t = self._tick(
+            acc,
+            offsets,
+            p_act_bar=p_act_bar,
+            beta_deg=beta_deg,
+            beta_est_rad=beta_est_rad,
+            v_mps=v_mps,
+            moving=moving,
+            inertial_fresh=inertial_fresh,
+            steering_fresh=steering_fresh,
+            wheels_fresh=wheels_fresh,
+            sideslip_fresh=sideslip_fresh,
         )
-        if beta_est_rad is not None and self._beta_est_prev is not None:
-            quiet_now = quiet_now and abs(beta_est_rad - self._beta_est_prev) <= c.quiet_beta_rate_radps * dt
-        self._beta_est_prev = beta_est_rad
-        self._prev = (r, ay, swa)
-        self._quiet = self._quiet + 1 if quiet_now else 0
-        quiet = self._quiet >= c.quiet_cycles
-        unbraked = max(p_act_bar) <= c.brake_free_bar
-
-        beta = beta_deg * DEG if sideslip_fresh and math.isfinite(beta_deg) else None
-        beta_rate = None
-        if beta is not None and self._beta_prev is not None:
-            beta_rate = (beta - self._beta_prev) / self.period_s
-        sliding = any(
-            x is not None and abs(x) > c.model_max_sideslip_rad for x in (beta, self._beta_prev, beta_est_rad)
-        )
-        self._beta_prev = beta
         res_w = res_k = model_ratio = steering_ratio = math.nan
         steering = False
-        if moving and not sliding:
-            res_k = r - _kinematic_yaw_rate(ay, acc.ax_mps2, v_mps, beta, beta_rate)
-            res_w = self._wheel_residual(r, swa, w, p_act_bar, v_mps, ay)
-            delta = swa / self.steering_ratio
-            l_eff = self.wheelbase_m * (1.0 + self.understeer * v_mps * v_mps)
-            linear = quiet and abs(ay) <= c.linear_ay_mps2 and unbraked
-            residuals = [res_w]
-            if (quiet and abs(ay) <= c.lift_ay_mps2) or beta_rate is not None:
-                residuals.append(res_k)
-            if linear:
-                residuals.append(r - v_mps * delta / l_eff)
-            valid = [abs(x) for x in residuals if not math.isnan(x)]
-            band = c.yaw_tolerance_radps + c.yaw_tolerance_rel * abs(r)
-            if valid:
-                model_ratio = min(valid) / band
-            if valid and (inertial_fresh or wheels_fresh):
-                if min(valid) > band:
-                    self._disagree += 1
-                else:
-                    self._disagree = 0
-            # ay: within the physical range, and where the wheels confirm the yaw rate in
-            # quasi-steady driving, ay = v r (+ the sideslip rate, small there)
-            ay_off = abs(ay) > c.max_abs_ay_mps2
-            if quiet and abs(ay) <= c.lift_ay_mps2 and not math.isnan(res_w) and abs(res_w) <= band:
-                ay_off |= abs(ay - v_mps * r) > c.ay_tolerance_mps2 + c.ay_tolerance_rel * abs(ay)
-            if inertial_fresh:
-                self._ay_disagree = self._ay_disagree + 1 if ay_off else 0
-            if linear and (inertial_fresh or steering_fresh):
-                needed = self.steering_ratio * r * l_eff / v_mps
-                steer_band = c.steering_tolerance_rad + c.steering_tolerance_rel * abs(needed)
-                steering_ratio = abs(swa - needed) / steer_band
-                off = steering_ratio > 1.0
-                self._steer_disagree = self._steer_disagree + 1 if off else 0
-            steering = self._steer_disagree >= c.steering_debounce_cycles
+        if moving and not t.sliding:
+            res_k, res_w, band, model_ratio = self._yaw_rate_model(t)
+            self._ay_model(t, res_w, band)
+            steering_ratio = self._steering_check(t)
+            steering = self._steer_disagree >= self.config.steering_debounce_cycles
         elif not moving:
             self._disagree = self._steer_disagree = self._ay_disagree = 0
-        model = self._disagree >= c.debounce_cycles
-        ay_model = self._ay_disagree >= c.debounce_cycles
-        heading_ratio = self._heading(
-            moving=moving,
-            anchor=moving and quiet and not sliding and abs(ay) <= c.linear_ay_mps2,
-            sliding=sliding,
-            r=r,
-            ay=ay,
-            ax=acc.ax_mps2,
-            v=v_mps,
-            beta=beta if beta is not None else beta_est_rad,
-            fresh=inertial_fresh,
-        )
+        model = self._disagree >= self.config.debounce_cycles
+        ay_model = self._ay_disagree >= self.config.debounce_cycles
+        heading_ratio = self._heading_check(t, beta_est_rad)
         heading = heading_ratio > 1.0
-
-        dropout = False
-        if wheels_fresh:
-            for i in range(4):
-                slow = moving and w[i] * self.wheel_radius_m < c.dropout_ratio * v_mps
-                free = p_act_bar[i] <= c.brake_free_bar and abs(ay) <= c.lift_ay_mps2
-                self._slowed[i] = slow and (self._slowed[i] or not free)
-                self._dropout[i] = self._dropout[i] + 1 if slow and free else 0
-        dropout = any(
-            n >= (c.dropout_recovery_cycles if slowed else c.dropout_debounce_cycles)
-            for n, slowed in zip(self._dropout, self._slowed, strict=True)
-        )
-        offset = offsets is not None and (
-            offsets.yaw_rate_estimate_radps != offsets.yaw_rate_applied_radps
-            or offsets.ay_estimate_mps2 != offsets.ay_applied_mps2
-        )
+        dropout = self._wheel_dropout(t)
+        offset = _offset_fault(offsets)
 
         frozen = frozen_yaw or frozen_ay or frozen_swa
         failing = frozen or model or ay_model or rate or steering or dropout or offset or heading
         pending = self._disagree or self._steer_disagree or self._ay_disagree or max(self._dropout) or limited
         plausible = not failing and not pending
-        if failing:
-            self.events += not self._fault
-            self._fault, self._plausible_run = True, 0
-        elif self._fault:
-            self._plausible_run = self._plausible_run + 1 if plausible else 0
-            self._fault = self._plausible_run < self.recovery_cycles
+        self._latch(failing=failing, plausible=plausible)
         return PlausibilityFlags(
             frozen_yaw_rate=frozen_yaw,
             frozen_ay=frozen_ay,
@@ -452,6 +380,223 @@ class PlausibilityMonitor:
             steering_ratio=steering_ratio,
             rate_ratio=rate_ratio,
             heading_ratio=heading_ratio,
+        )
+
+    def _frozen_checks(
+        self, yaw: float, ay: float, swa: float, *, moving: bool, inertial_fresh: bool, steering_fresh: bool
+    ) -> tuple[bool, bool, bool]:
+        """Frozen value: each signal's run of bit-identical fresh values against the others' span
+        over it; (yaw rate, ay, steering angle) frozen."""
+        c = self.config
+        if inertial_fresh:
+            self._yaw.step(yaw, (ay, swa * DEG))
+            self._ay.step(ay, (yaw * DEG, swa * DEG))
+        if steering_fresh:
+            self._swa.step(swa, (yaw * DEG, ay))
+        frozen_yaw = (
+            moving
+            and self._yaw.count >= c.frozen_yaw_rate_frames
+            and (self._yaw.span(0) > c.activity_ay_mps2 or self._yaw.span(1) > c.activity_swa_rad)
+        )
+        frozen_ay = (
+            moving
+            and self._ay.count >= c.frozen_ay_frames
+            and (self._ay.span(0) > c.activity_yaw_rate_radps or self._ay.span(1) > c.activity_swa_rad)
+        )
+        frozen_swa = (
+            moving
+            and self._swa.count >= c.frozen_swa_frames
+            and self._swa.span(0) > c.activity_yaw_rate_radps
+            and self._swa.span(1) > c.activity_ay_mps2
+        )
+        return frozen_yaw, frozen_ay, frozen_swa
+
+    def _rate_limits(
+        self,
+        yaw: float,
+        ay: float,
+        ax: float,
+        swa: float,
+        wheels: Quad,
+        *,
+        moving: bool,
+        inertial_fresh: bool,
+        steering_fresh: bool,
+        wheels_fresh: bool,
+    ) -> tuple[bool, bool, float]:
+        """Rate of change: limit every fresh signal's step; (any limited this tick, the rate fault,
+        the largest change over its limit)."""
+        limited = False
+        slews = (self._slew_yaw, self._slew_ay, self._slew_ax, self._slew_swa, *self._slew_wheels)
+        for slew in slews:
+            slew.ratio = 0.0
+        if inertial_fresh:
+            limited |= self._slew_yaw.step(yaw)
+            limited |= self._slew_ay.step(ay)
+            limited |= self._slew_ax.step(ax)
+        if steering_fresh:
+            limited |= self._slew_swa.step(swa)
+        if wheels_fresh:
+            for slew, wheel in zip(self._slew_wheels, wheels, strict=True):
+                limited |= slew.step(wheel)
+        self._limited.append(limited and moving)
+        rate_ratio = max(slew.ratio for slew in slews)
+        rate = sum(self._limited) >= self.config.rate_fault_count
+        return limited, rate, rate_ratio
+
+    def _tick(
+        self,
+        acc: Accepted,
+        offsets: Offsets | None,
+        *,
+        p_act_bar: Quad,
+        beta_deg: float,
+        beta_est_rad: float | None,
+        v_mps: float,
+        moving: bool,
+        inertial_fresh: bool,
+        steering_fresh: bool,
+        wheels_fresh: bool,
+        sideslip_fresh: bool,
+    ) -> _Tick:
+        """The accepted signals in SI less the applied offsets, and the driving state the model
+        checks depend on: quiet (quasi-steady) driving, the sideslip and its rate, sliding."""
+        c, dt = self.config, self.period_s
+        off_r = offsets.yaw_rate_applied_radps if offsets is not None else 0.0
+        off_a = offsets.ay_applied_mps2 if offsets is not None else 0.0
+        r = acc.yaw_rate_dps * DEG - off_r
+        ay = acc.ay_mps2 - off_a
+        swa = acc.swa_deg * DEG
+        quiet_now = self._prev is not None and (
+            abs(r - self._prev[0]) <= c.quiet_yaw_accel_radps2 * dt
+            and abs(ay - self._prev[1]) <= c.quiet_ay_jerk_mps3 * dt
+            and abs(swa - self._prev[2]) <= c.quiet_swa_rate_radps * dt
+        )
+        if beta_est_rad is not None and self._beta_est_prev is not None:
+            quiet_now = quiet_now and abs(beta_est_rad - self._beta_est_prev) <= c.quiet_beta_rate_radps * dt
+        self._beta_est_prev = beta_est_rad
+        self._prev = (r, ay, swa)
+        self._quiet = self._quiet + 1 if quiet_now else 0
+
+        beta = beta_deg * DEG if sideslip_fresh and math.isfinite(beta_deg) else None
+        beta_rate = None
+        if beta is not None and self._beta_prev is not None:
+            beta_rate = (beta - self._beta_prev) / self.period_s
+        sliding = any(
+            x is not None and abs(x) > c.model_max_sideslip_rad for x in (beta, self._beta_prev, beta_est_rad)
+        )
+        self._beta_prev = beta
+        return _Tick(
+            r=r,
+            ay=ay,
+            ax=acc.ax_mps2,
+            swa=swa,
+            w=acc.wheel_speed_radps,
+            p_act_bar=p_act_bar,
+            v=v_mps,
+            moving=moving,
+            quiet=self._quiet >= c.quiet_cycles,
+            unbraked=max(p_act_bar) <= c.brake_free_bar,
+            beta=beta,
+            beta_rate=beta_rate,
+            sliding=sliding,
+            inertial_fresh=inertial_fresh,
+            steering_fresh=steering_fresh,
+            wheels_fresh=wheels_fresh,
+        )
+
+    def _linear(self, t: _Tick) -> bool:
+        """Quasi-steady driving in the steering's linear range without brake intervention."""
+        return t.quiet and abs(t.ay) <= self.config.linear_ay_mps2 and t.unbraked
+
+    def _l_eff(self, v: float) -> float:
+        """The effective wheelbase l (1 + K v^2) of the linear single-track yaw rate."""
+        return self.wheelbase_m * (1.0 + self.understeer * v * v)
+
+    def _yaw_rate_model(self, t: _Tick) -> tuple[float, float, float, float]:
+        """Model-based yaw rate: r against every valid reference (count the ticks it disagrees with
+        all of them); (kinematic residual, wheel residual, band, nearest residual over the band)."""
+        c = self.config
+        res_k = t.r - _kinematic_yaw_rate(t.ay, t.ax, t.v, t.beta, t.beta_rate)
+        res_w = self._wheel_residual(t.r, t.swa, t.w, t.p_act_bar, t.v, t.ay)
+        delta = t.swa / self.steering_ratio
+        residuals = [res_w]
+        if (t.quiet and abs(t.ay) <= c.lift_ay_mps2) or t.beta_rate is not None:
+            residuals.append(res_k)
+        if self._linear(t):
+            residuals.append(t.r - t.v * delta / self._l_eff(t.v))
+        valid = [abs(x) for x in residuals if not math.isnan(x)]
+        band = c.yaw_tolerance_radps + c.yaw_tolerance_rel * abs(t.r)
+        model_ratio = math.nan
+        if valid:
+            model_ratio = min(valid) / band
+        if valid and (t.inertial_fresh or t.wheels_fresh):
+            if min(valid) > band:
+                self._disagree += 1
+            else:
+                self._disagree = 0
+        return res_k, res_w, band, model_ratio
+
+    def _ay_model(self, t: _Tick, res_w: float, band: float) -> None:
+        """Lateral acceleration: within the physical range, and where the wheels confirm the yaw rate
+        in quasi-steady driving, ay = v r (+ the sideslip rate, small there)."""
+        c = self.config
+        ay_off = abs(t.ay) > c.max_abs_ay_mps2
+        if t.quiet and abs(t.ay) <= c.lift_ay_mps2 and not math.isnan(res_w) and abs(res_w) <= band:
+            ay_off |= abs(t.ay - t.v * t.r) > c.ay_tolerance_mps2 + c.ay_tolerance_rel * abs(t.ay)
+        if t.inertial_fresh:
+            self._ay_disagree = self._ay_disagree + 1 if ay_off else 0
+
+    def _steering_check(self, t: _Tick) -> float:
+        """Steering cross-check in linear driving: the steering angle against the one the linear car
+        needs for its yaw rate; its residual over the band (NaN: not checked this tick)."""
+        c = self.config
+        if not (self._linear(t) and (t.inertial_fresh or t.steering_fresh)):
+            return math.nan
+        needed = self.steering_ratio * t.r * self._l_eff(t.v) / t.v
+        steer_band = c.steering_tolerance_rad + c.steering_tolerance_rel * abs(needed)
+        steering_ratio = abs(t.swa - needed) / steer_band
+        off = steering_ratio > 1.0
+        self._steer_disagree = self._steer_disagree + 1 if off else 0
+        return steering_ratio
+
+    def _wheel_dropout(self, t: _Tick) -> bool:
+        """Wheel-speed dropout: an unbraked, loaded wheel far below the speed estimate for the
+        debounce (a wheel that slowed while braked or unloaded: for the recovery count)."""
+        c = self.config
+        if t.wheels_fresh:
+            for i in range(4):
+                slow = t.moving and t.w[i] * self.wheel_radius_m < c.dropout_ratio * t.v
+                free = t.p_act_bar[i] <= c.brake_free_bar and abs(t.ay) <= c.lift_ay_mps2
+                self._slowed[i] = slow and (self._slowed[i] or not free)
+                self._dropout[i] = self._dropout[i] + 1 if slow and free else 0
+        return any(
+            n >= (c.dropout_recovery_cycles if slowed else c.dropout_debounce_cycles)
+            for n, slowed in zip(self._dropout, self._slowed, strict=True)
+        )
+
+    def _latch(self, *, failing: bool, plausible: bool) -> None:
+        """The latched fault: set by any failing check, cleared after M consecutive plausible ticks."""
+        if failing:
+            self.events += not self._fault
+            self._fault, self._plausible_run = True, 0
+        elif self._fault:
+            self._plausible_run = self._plausible_run + 1 if plausible else 0
+            self._fault = self._plausible_run < self.recovery_cycles
+
+    def _heading_check(self, t: _Tick, beta_est_rad: float | None) -> float:
+        """Heading consistency: an anchor in quiet, linear driving without sliding; the sideslip
+        sensor's, or else the estimator's, sideslip at the window's ends."""
+        return self._heading(
+            moving=t.moving,
+            anchor=t.moving and t.quiet and not t.sliding and abs(t.ay) <= self.config.linear_ay_mps2,
+            sliding=t.sliding,
+            r=t.r,
+            ay=t.ay,
+            ax=t.ax,
+            v=t.v,
+            beta=t.beta if t.beta is not None else beta_est_rad,
+            fresh=t.inertial_fresh,
         )
 
     def _heading(
@@ -520,6 +665,14 @@ class PlausibilityMonitor:
             front = r - (w[1] - w[0]) * rw / (t * math.cos(swa / self.steering_ratio))
             out = front if math.isnan(out) or abs(front) < abs(out) else out
         return out
+
+
+def _offset_fault(offsets: Offsets | None) -> bool:
+    """A learnt offset beyond the sensor's specification: the learner's estimate is not applied."""
+    return offsets is not None and (
+        offsets.yaw_rate_estimate_radps != offsets.yaw_rate_applied_radps
+        or offsets.ay_estimate_mps2 != offsets.ay_applied_mps2
+    )
 
 
 def _kinematic_yaw_rate(ay: float, ax: float, v: float, beta: float | None, beta_rate: float | None) -> float:
