@@ -13,11 +13,27 @@ module. A test checks that the committed header is what this module generates.
   bit order; its names are also the keys of the ECU's diagnostics.
 - :data:`FALLBACK_HOLD_MAX`: consecutive fallback ticks for which the C controller step holds
   the previous control before it releases it to zero.
+- :data:`NP` and :data:`NU`: the law's parameters x_p = [e, alpha_R, v, delta] and outputs u (one
+  longitudinal tyre force per wheel); written into each law's ``enmpc_law_data.h``
+  (``ENMPC_N_PARAMS``, ``ENMPC_N_OUTPUTS``) and used by the OCP, the law format and the binding.
+- The wheel order of every per-wheel array (:data:`dbc.contract.WHEELS`, the bus's order) and the
+  number of front wheels: ``brakehil codegen`` writes them into
+  ``firmware_c/include/enmpc_consts.h`` (``ENMPC_N_WHEELS``, ``ENMPC_WHEEL_<W>``,
+  ``ENMPC_N_FRONT_WHEELS``), the same for every law; ``enmpc.h`` refuses to compile tables whose
+  outputs are not one per wheel.
 """
 
 from __future__ import annotations
 
+from dbc.contract import WHEELS as WHEELS  # re-exported: the wheel order the C shares
+
 ABI_VERSION = 1
+
+NP = 4  # parameters x_p of the law: [e, alpha_R, v, delta]
+NU = len(WHEELS)  # outputs u of the law: one longitudinal tyre force per wheel, in WHEELS order
+# the front axle's wheels; they come first (a test checks it): wheel i is a front wheel when
+# i < len(FRONT_WHEELS), as the C's ENMPC_N_FRONT_WHEELS
+FRONT_WHEELS = tuple(w for w in WHEELS if w.startswith("F"))
 
 FLAG_CLAMPED = 0x0001
 FLAG_NO_REGION = 0x0002

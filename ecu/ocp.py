@@ -52,8 +52,9 @@ import numpy as np
 
 from ecu import model, references
 from ecu.config import ControllerConfig
+from ecu.firmware_abi import NP, NU  # parameters (x_p) and inputs (a force per wheel), shared with the C
 
-NX, NU, NP = 2, 4, 4  # states, inputs, parameters
+NX = 2  # states
 INF = float("inf")
 
 

@@ -14,7 +14,8 @@
 # Roads: every subdirectory R of GEN_DIR with generated tables (brakehil codegen --road R: the
 # law of one road friction, ecu/explicit/roads) is built by `make` too, the same sources
 # compiled against R's tables, into BUILD_DIR/roads/R/libenmpc.so.
-# The generated files (the law's tables, enmpc_abi.h) come from `brakehil codegen`; this
+# The generated files (the law's tables, enmpc_abi.h, and include/enmpc_consts.h, the same for
+# every law) come from `brakehil codegen`; this
 # Makefile never runs Python, so it builds on a machine with only a C compiler.
 
 CC ?= cc

@@ -12,6 +12,11 @@ The files written:
 - ``enmpc_abi.h``: the constants the C shares with Python (:mod:`ecu.firmware_abi`: the ABI
   version, the flag bits, the fallback hold), the same for every law.
 
+Beside them, one file for the evaluator whatever the law, written by :func:`write_consts`:
+``firmware_c/include/enmpc_consts.h``, the wheel order (:mod:`ecu.firmware_abi`); it lives with
+the hand-written headers so that every build (each road's tables, a test's temporary ones)
+compiles against the same one.
+
 They hold no dates and no absolute paths, so they are committed and a test checks that they are
 up to date. The artifact is validated by :mod:`ecu.explicit.artifact` (the only validator of the
 format) before anything is emitted, and the evaluator in ``firmware_c/src`` only ever indexes
@@ -33,6 +38,7 @@ from ecu.explicit import artifact, packed
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_LAW = REPO_ROOT / "ecu" / "explicit" / "law.json"
 DEFAULT_OUT = REPO_ROOT / "firmware_c" / "generated"
+CONSTS_HEADER = REPO_ROOT / "firmware_c" / "include" / "enmpc_consts.h"
 REGENERATE = emit.REGENERATE
 SEARCH_MODES = packed.SEARCH_MODES
 DEFAULT_SEARCH = packed.DEFAULT_SEARCH
@@ -131,6 +137,19 @@ def generate_file(
 ) -> GeneratedLaw:
     """Load (and validate) the artifact at ``law_path`` and export it; raises artifact.LawError."""
     return generate(artifact.load(law_path), search=search, tree_rows=tree_rows)
+
+
+def consts_stale(path: Path = CONSTS_HEADER) -> bool:
+    """True when the constants header at ``path`` differs from what :mod:`ecu.firmware_abi` generates."""
+    return not path.exists() or path.read_text() != emit.consts_header()
+
+
+def write_consts(path: Path = CONSTS_HEADER) -> bool:
+    """Write the constants header (only when its content changed); True if it was written."""
+    if not consts_stale(path):
+        return False
+    path.write_text(emit.consts_header())
+    return True
 
 
 def display(path: Path) -> str:

@@ -172,3 +172,15 @@ def abi_header() -> str:
         flags=flags,
         fallback_hold_max=abi.FALLBACK_HOLD_MAX,
     )
+
+
+def consts_header() -> str:
+    """``enmpc_consts.h``: the wheel order of :mod:`ecu.firmware_abi` (the same for every law)."""
+    wheels = "".join(f"#define ENMPC_WHEEL_{w} ({i}u)\n" for i, w in enumerate(abi.WHEELS))
+    return render(
+        "enmpc_consts.h.in",
+        regenerate=REGENERATE,
+        n_wheels=len(abi.WHEELS),
+        wheels=wheels,
+        n_front=len(abi.FRONT_WHEELS),
+    )

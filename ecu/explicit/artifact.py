@@ -65,6 +65,7 @@ from typing import Any
 
 import numpy as np
 
+from dbc.contract import WHEELS
 from ecu.errors import InputFileError
 from ecu.explicit import zero
 from ecu.firmware_abi import (
@@ -75,12 +76,13 @@ from ecu.firmware_abi import (
     FLAG_SATURATED,
     FLAG_ZERO_BOUND,
     FLAG_ZERO_MOVE,
+    NP,
+    NU,
 )
 
 FORMAT = "brakehil-explicit-law"
 VERSION = 1
-NP = 4  # number of parameters x_p
-NU = 4  # number of outputs (first-move longitudinal forces)
+# NP parameters x_p and NU outputs (first-move longitudinal forces, one per wheel): ecu.firmware_abi
 REGION_TOL = 1e-9  # a point is in a region when A x <= b + REGION_TOL
 # Layer 3 (the C): the law's u may leave [u_lo, u_hi] by this fraction of the widest control range
 # before the evaluation counts as infeasible (see Law.u_feas_n). Region merging
@@ -92,7 +94,7 @@ MAX_MERGE_TOL = 0.09
 U_FEAS_FRACTION = MAX_MERGE_TOL + zero.U_FEAS_FRACTION
 
 PARAMS = ("e_psidot_radps", "alpha_r_rad", "v_mps", "delta_rad")
-OUTPUTS = ("fx_fl_n", "fx_fr_n", "fx_rl_n", "fx_rr_n")
+OUTPUTS = tuple(f"fx_{w.lower()}_n" for w in WHEELS)  # ("fx_fl_n", "fx_fr_n", "fx_rl_n", "fx_rr_n")
 TOLERANCE_KEYS = ("eps", "rho", "gamma")  # plus the optional "cost_floor"
 CONTROLLER_KEYS = (
     "m_kg",

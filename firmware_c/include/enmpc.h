@@ -18,7 +18,8 @@
  * forces -> caliper pressure requests in bar.
  *
  * All functions are reentrant (no global mutable state), use no dynamic
- * memory, no recursion and loops with fixed bounds. Wheel order: FL, FR, RL, RR.
+ * memory, no recursion and loops with fixed bounds. Wheel order of every per-wheel array:
+ * ENMPC_WHEEL_FL, _FR, _RL, _RR (enmpc_consts.h).
  */
 #ifndef ENMPC_H
 #define ENMPC_H
@@ -27,7 +28,13 @@
 
 #include "enmpc_abi.h"
 #include "enmpc_config.h"
+#include "enmpc_consts.h"
 #include "enmpc_law_data.h"
+
+/* The law's outputs are one tyre force per wheel, in the wheel order of enmpc_consts.h. */
+#if ENMPC_N_OUTPUTS != ENMPC_N_WHEELS
+#error "enmpc_law_data.h: ENMPC_N_OUTPUTS is not ENMPC_N_WHEELS (enmpc_consts.h): regenerate with brakehil codegen"
+#endif
 
 #ifdef __cplusplus
 extern "C" {
@@ -42,8 +49,10 @@ extern "C" {
 #endif
 
 /* ENMPC_ABI_VERSION, the ENMPC_FLAG_* bits reported in enmpc_eval_t::flags and
- * enmpc_output_t::flags, and ENMPC_FALLBACK_HOLD_MAX are generated (enmpc_abi.h) from
- * ecu/firmware_abi.py, the one definition the Python binding and evaluators use too. */
+ * enmpc_output_t::flags, and ENMPC_FALLBACK_HOLD_MAX (enmpc_abi.h), the wheel order
+ * (enmpc_consts.h) and the law's dimensions ENMPC_N_PARAMS, ENMPC_N_OUTPUTS
+ * (enmpc_law_data.h) are generated from ecu/firmware_abi.py, the one definition the Python
+ * binding, evaluators and OCP use too. */
 
 /** Result of one evaluation of the explicit law (layers 1-3). */
 typedef struct {

@@ -8,10 +8,10 @@
 
 #include "enmpc_internal.h"
 
-/** Brake gain (Nm/bar) of the axle of wheel @p i (FL, FR front; RL, RR rear). */
+/** Brake gain (Nm/bar) of the axle of wheel @p i (enmpc_consts.h: the front wheels first). */
 static double enmpc_brake_gain(uint32_t i)
 {
-    return (i < 2u) ? ENMPC_CTRL_BRAKE_GAIN_FRONT_NM_PER_BAR : ENMPC_CTRL_BRAKE_GAIN_REAR_NM_PER_BAR;
+    return (i < ENMPC_N_FRONT_WHEELS) ? ENMPC_CTRL_BRAKE_GAIN_FRONT_NM_PER_BAR : ENMPC_CTRL_BRAKE_GAIN_REAR_NM_PER_BAR;
 }
 
 /** Caliper pressure requests from tyre forces: p = -F r / gain, saturated to [0, p_max], NaN -> 0,

@@ -14,7 +14,8 @@ from hil.cli.law import add_law_option, selected_road
 
 DESCRIPTION = """\
 Write enmpc_law_data.c and enmpc_law_data.h (the law's tables) and enmpc_abi.h (the constants
-the C shares with Python) from the law artifact, and print the worst-case operation count of one
+the C shares with Python) from the law artifact, and firmware_c/include/enmpc_consts.h (the wheel
+order, the same for every law), and print the worst-case operation count of one
 evaluation. With --road, the law of that road friction (ecu/explicit/roads) into its own directory
 firmware_c/generated/<road>. Then rebuild the libraries: make -C firmware_c."""
 
@@ -71,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if args.check:
         stale = gen.stale(out)
+        if codegen.consts_stale(codegen.CONSTS_HEADER):
+            stale.append(codegen.display(codegen.CONSTS_HEADER))
         if stale:
             print(
                 f"{codegen.display(out)}: {', '.join(stale)} out of date for law {gen.law_hash}: "
@@ -80,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
             return 1
     else:
         gen.write(out)
+        codegen.write_consts(codegen.CONSTS_HEADER)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(gen.to_json(), indent=2, sort_keys=True) + "\n")

@@ -13,6 +13,7 @@ import pytest
 from fwlaws import GOLDEN_DIR, REPO, build, random_law
 from synthetic_law import synthetic_law
 
+from dbc.contract import WHEELS
 from ecu import codegen
 from ecu import firmware_abi as abi
 from ecu.codegen import emit
@@ -47,6 +48,42 @@ def test_the_abi_header_is_the_python_definition():
     for header in ("enmpc.h", "enmpc_config.h"):
         hand = (REPO / "firmware_c" / "include" / header).read_text()
         assert not re.search(r"#define ENMPC_(FLAG_|ABI_VERSION|FALLBACK_HOLD_MAX)", hand), header
+
+
+def test_the_committed_constants_header_is_what_the_python_definition_generates():
+    """firmware_c/include/enmpc_consts.h is emit.consts_header(): the wheel order of
+    ecu/firmware_abi.py (dbc/contract.py), whatever the law; a drift fails here."""
+    committed = codegen.CONSTS_HEADER.read_text()
+    assert committed == emit.consts_header(), "enmpc_consts.h out of date: run brakehil codegen"
+    assert not codegen.consts_stale()
+    defined = dict(re.findall(r"#define (ENMPC_\w+) +\((\w+)\)", committed))
+    expected = {f"ENMPC_WHEEL_{w}": f"{i}u" for i, w in enumerate(WHEELS)}
+    expected["ENMPC_N_WHEELS"] = f"{len(WHEELS)}u"
+    expected["ENMPC_N_FRONT_WHEELS"] = f"{len(abi.FRONT_WHEELS)}u"
+    assert defined == expected
+    assert WHEELS[: len(abi.FRONT_WHEELS)] == abi.FRONT_WHEELS  # the front axle's wheels first
+    assert abi.NU == len(WHEELS) and artifact.OUTPUTS == tuple(f"fx_{w.lower()}_n" for w in WHEELS)
+    # the law's dimensions reach its tables from the same definition; the hand-written headers
+    # define none of these
+    header = codegen.generate_file(GOLDEN_LAW).header
+    assert f"#define ENMPC_N_PARAMS ({abi.NP}u)" in header
+    assert f"#define ENMPC_N_OUTPUTS ({abi.NU}u)" in header
+    for name in ("enmpc.h", "enmpc_config.h"):
+        hand = (REPO / "firmware_c" / "include" / name).read_text()
+        assert not re.search(r"#define ENMPC_(N_WHEELS|WHEEL_|N_FRONT_WHEELS|N_PARAMS|N_OUTPUTS)", hand), name
+
+
+def test_a_stale_constants_header_is_found_and_rewritten(tmp_path, monkeypatch, capsys):
+    consts = tmp_path / "enmpc_consts.h"
+    consts.write_text(emit.consts_header().replace("ENMPC_WHEEL_FL (0u)", "ENMPC_WHEEL_FL (1u)"))
+    monkeypatch.setattr(codegen, "CONSTS_HEADER", consts)
+    out = tmp_path / "gen"
+    assert brakehil(["codegen", "--law", str(GOLDEN_LAW), "--out", str(out)]) == 0
+    assert consts.read_text() == emit.consts_header()
+    assert brakehil(["codegen", "--law", str(GOLDEN_LAW), "--out", str(out), "--check"]) == 0
+    consts.write_text("/* stale */\n")
+    assert brakehil(["codegen", "--law", str(GOLDEN_LAW), "--out", str(out), "--check"]) == 1
+    assert "enmpc_consts.h" in capsys.readouterr().err
 
 
 def test_the_layer3_tolerance_is_derived_from_the_control_limits():
