@@ -22,14 +22,14 @@ from pathlib import Path
 import numpy as np
 
 from ecu.explicit import artifact
-from ecu.firmware_abi import ABI_VERSION, FLAG_FALLBACK, FLAGS
+from ecu.explicit.roads import DRY_MU, by_mu
+from ecu.firmware_abi import ABI_VERSION, FLAG_FALLBACK, FLAGS, NP, NU
 from ecu.interface import BrakeRequest, SensorData
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_LIB = REPO_ROOT / "firmware_c" / "build" / "libenmpc.so"
-DEFAULT_LAW = Path(__file__).resolve().parent / "explicit" / "law.json"
+DRY = by_mu(DRY_MU)  # the dry road's law and library (ecu.explicit.roads: where every law lives)
+DEFAULT_LIB = DRY.lib_path
+DEFAULT_LAW = DRY.law_path
 LIB_ENV = "BRAKEHIL_FIRMWARE_LIB"
-NP, NU = artifact.NP, artifact.NU  # the law's parameters x_p and outputs u
 FLAG_NAMES = {name: bit for name, bit, _ in FLAGS}  # the diagnostics' keys
 REBUILD = "run brakehil codegen && make -C firmware_c"
 

@@ -44,10 +44,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 from ecu.config import ControllerConfig
+from ecu.estimator import GRAVITY_MPS2
 from ecu.interface import BrakeRequest, Controller, SensorData
 from ecu.nodeconfig import EstimatorConfig, FrictionConfig
 
-GRAVITY_MPS2 = 9.81
 PEAK_RISE = 1.03  # a saturation's highest utilised friction "rises" when it grows by more than 3 % in a tick
 
 

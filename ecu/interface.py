@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from dbc.contract import REQUEST, cycle_time_s
+
 Quad = tuple[float, float, float, float]
 ZERO_QUAD: Quad = (0.0, 0.0, 0.0, 0.0)
 
@@ -54,9 +56,10 @@ class Controller(Protocol):
 
 
 class PassiveController:
-    """ESC off: never requests pressure."""
+    """ESC off: never requests pressure. It runs at the ECU tick, the DBC's ESC_BrakeRequest cycle
+    (a class attribute, so that a subclass has it without calling ``__init__``)."""
 
-    period_s = 0.02
+    period_s: float = cycle_time_s(REQUEST)
 
     def reset(self) -> None:
         pass

@@ -34,10 +34,9 @@ from ecu.codegen import emit
 from ecu.codegen.pack import c_tables
 from ecu.codegen.stats import TableStats, table_stats
 from ecu.explicit import artifact, packed
+from ecu.explicit.roads import DRY_MU, REPO_ROOT, by_mu
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_LAW = REPO_ROOT / "ecu" / "explicit" / "law.json"
-DEFAULT_OUT = REPO_ROOT / "firmware_c" / "generated"
+DEFAULT_OUT = by_mu(DRY_MU).generated_dir  # the dry law's tables
 CONSTS_HEADER = REPO_ROOT / "firmware_c" / "include" / "enmpc_consts.h"
 REGENERATE = emit.REGENERATE
 SEARCH_MODES = packed.SEARCH_MODES

@@ -64,6 +64,7 @@ import numpy as np
 from ecu import codegen, references
 from ecu.config import DEFAULT_PATH, ControllerConfig
 from ecu.explicit import artifact, zero
+from ecu.explicit.roads import REPO_ROOT
 from ecu.firmware import DEFAULT_LAW, EvalT, Firmware, FirmwareController
 from ecu.firmware_abi import FLAG_ZERO_MOVE
 from ecu.interface import SensorData
@@ -71,7 +72,7 @@ from ecu.ocp import Ocp
 from hil.benchmarks.implicit import BOX_HI, BOX_LO, TICK_STEP, sample_points
 from hil.settings import load
 
-FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware_c"
+FIRMWARE_DIR = REPO_ROOT / "firmware_c"
 
 
 def _make(target: str, build_dir: Path | None = None, gen_dir: Path | None = None) -> str:

@@ -17,6 +17,7 @@ from dbc.codec import Codec
 from dbc.contract import (
     FAULT_ORDER,
     OVERRUN_BIT,
+    REQUEST,
     RUN_MARKER,
     RUN_MODE_LOCKSTEP,
     RUN_MODE_REALTIME,
@@ -25,6 +26,7 @@ from dbc.contract import (
     SENSOR_MESSAGES,
     PeriodMismatch,
     check_period,
+    cycle_time_s,
     decode_sensors,
     request_pressures,
     request_signals,
@@ -102,6 +104,14 @@ def test_run_marker_wraps_the_16_bit_run_index_and_names_state_and_mode():
         assert codec.decode(codec.encode(RUN_MARKER, signals)).signals == signals
 
 
+def test_the_passive_controller_runs_at_the_dbc_request_cycle():
+    class Member(PassiveController):  # a subclass that does not call __init__ has it too
+        def __init__(self) -> None:
+            pass
+
+    assert PassiveController().period_s == Member().period_s == cycle_time_s(REQUEST) > 0.0
+
+
 def test_run_control_lines_round_trip_and_bad_lines_are_answered():
     cmd = control.RunCommand(run=3, t0=12.5, ticks=10, trace="/x/t.npz")
     assert control.parse_command(control.to_line(cmd)) == cmd
@@ -177,7 +187,7 @@ def test_periods_are_checked_against_the_dbc_naming_both_files(tmp_path):
 
 def test_controller_period_checked_by_the_ecu_and_the_harness(tmp_path):
     ctrl = PassiveController()
-    ctrl.period_s = 0.01  # type: ignore[misc]
+    ctrl.period_s = 0.01
     with pytest.raises(
         PeriodMismatch, match=r"controller's period_s .* = 10 ms, but the ECU tick .* = 20 ms"
     ):
