@@ -127,7 +127,7 @@ def campaign_profile(duration_s: float, a_deg: float = A_DEG, test: TestSettings
 
 
 # -- the cases -----------------------------------------------------------------------------
-T_ON = 1.6  # onset: in the dwell, where the ESC brakes hardest at 5A
+T_ON = TEST.campaign.onset_s  # onset (hil/r13h.yaml campaign.onset_s): in the dwell
 L, R = "lockstep", "realtime"
 CASES: tuple[Fault, ...] = (
     Fault("drop_random", "drop", L, "discard", T_ON, 0.5, message="VEH_Inertial", share=0.4, seed=11),
@@ -201,34 +201,39 @@ def _sensor(
 # The sensor faults (plant.sensors.SensorFault): the frames carry them with intact E2E and SecOC,
 # the ECU's plausibility monitors must find them (ecu/SAFETY.md); in-process only (the sensor
 # model runs in the plant node of this process). Onset in the dwell, as the frame faults, but
-# the gain error's: from the steer's reversal (1.0 s), so that the yaw travel it scales is large
-# (once the car runs straight a gain error changes nothing: ecu/SAFETY.md). Each window lasts
+# the gain error's: from the steer's reversal (campaign.gain_onset_s), so that the yaw travel it
+# scales is large (once the car runs straight a gain error changes nothing: ecu/SAFETY.md). Each window lasts
 # until the detection has had its chance (the offsets, the gain error and the dropout are
 # caught once the car has settled after the manoeuvre, the drift once it has grown past the
-# bands), and the run lasts SETTLE_S beyond it for the
+# bands), and the run lasts campaign.settle_s (SETTLE_S where longer) beyond it for the
 # recovery (longer where the ECU has learnt part of the yaw-rate offset, which it unlearns
 # after the fault has cleared).
-SETTLE_S = {"sensor_yaw_offset_5dps": 5.5, "sensor_yaw_drift_1dps_per_s": 3.0}
+SETTLE_S = {
+    "sensor_yaw_offset_5dps": TEST.campaign.settle_yaw_offset_s,
+    "sensor_yaw_drift_1dps_per_s": TEST.campaign.settle_yaw_drift_s,
+}
 SENSOR_CASES: tuple[Fault, ...] = (
     _sensor("sensor_yaw_stuck", "stuck", "yaw_rate", 0.4),
     _sensor("sensor_yaw_offset_5dps", "offset", "yaw_rate", 2.5, 5.0),
     _sensor("sensor_yaw_drift_1dps_per_s", "drift", "yaw_rate", 6.0, 1.0),
-    _sensor("sensor_yaw_gain_1.5", "gain", "yaw_rate", 3.0, 1.5, start_s=1.0),
+    _sensor("sensor_yaw_gain_1.5", "gain", "yaw_rate", 3.0, 1.5, start_s=TEST.campaign.gain_onset_s),
     _sensor("sensor_yaw_noise_burst_5dps", "noise", "yaw_rate", 0.5, 5.0, seed=7),
     _sensor("sensor_swa_offset_15deg", "offset", "swa", 2.0, 15.0),
     _sensor("sensor_wheel_dropout_RL", "dropout", "wheel_speed", 2.0, wheel="RL"),
 )
 CASES = CASES + SENSOR_CASES
 QUICK = ("drop_burst", "crc", "counter_freeze", "unknown_id", "stale", "request_stop")
-# run spans (s): per mode, or per sensor case: its window's end + its settling time where later
+# run spans (s, hil/r13h.yaml campaign): per mode, or per sensor case: its window's end + its
+# settling time where later
+_RUN, _SETTLE = TEST.campaign.run_s, TEST.campaign.settle_s
 RUN_S = {
-    "lockstep": 3.2,
-    "realtime": 3.2,
-    "kill_ecu": 6.0,
+    "lockstep": _RUN,
+    "realtime": _RUN,
+    "kill_ecu": TEST.campaign.kill_ecu_run_s,
     **{
-        c.name: round(c.end_s + SETTLE_S.get(c.name, 0.6), 6)
+        c.name: round(c.end_s + SETTLE_S.get(c.name, _SETTLE), 6)
         for c in SENSOR_CASES
-        if c.end_s + SETTLE_S.get(c.name, 0.6) > 3.2
+        if c.end_s + SETTLE_S.get(c.name, _SETTLE) > _RUN
     },
 }
 # Cases that need the wall clock or OS processes: run over udp whatever the bus chosen.

@@ -208,6 +208,24 @@ CASES = [
         "wrong type",
     ),
     Case("r13h-top-level-list", R13H_YAML, TestSettings, "", "- 1\n- 2\n", "", "top level must be a mapping"),
+    Case(
+        "r13h-fault-onset-after-the-run",
+        R13H_YAML,
+        TestSettings,
+        "campaign.onset_s",
+        4.0,
+        "campaign",
+        "onset_s = 4.0 s is not within a run",
+    ),
+    Case(
+        "r13h-fault-settle-negative",
+        R13H_YAML,
+        TestSettings,
+        "campaign.settle_yaw_offset_s",
+        -1.0,
+        "campaign.settle_yaw_offset_s",
+        "must be >= 0.0 s",
+    ),
 ]
 SYNTH_CASES = [
     ("synth-negative-box", "box.e_max_radps", -1.0, "box.e_max_radps", "must be > 0.0 rad/s"),
