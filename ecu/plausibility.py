@@ -339,15 +339,7 @@ class PlausibilityMonitor:
             wheels_fresh=wheels_fresh,
             sideslip_fresh=sideslip_fresh,
         )
-        res_w = res_k = model_ratio = steering_ratio = math.nan
-        steering = False
-        if moving and not t.sliding:
-            res_k, res_w, band, model_ratio = self._yaw_rate_model(t)
-            self._ay_model(t, res_w, band)
-            steering_ratio = self._steering_check(t)
-            steering = self._steer_disagree >= self.config.steering_debounce_cycles
-        elif not moving:
-            self._disagree = self._steer_disagree = self._ay_disagree = 0
+        res_k, res_w, model_ratio, steering_ratio, steering = self._model_checks(t)
         model = self._disagree >= self.config.debounce_cycles
         ay_model = self._ay_disagree >= self.config.debounce_cycles
         heading_ratio = self._heading_check(t, beta_est_rad)
@@ -504,6 +496,21 @@ class PlausibilityMonitor:
             steering_fresh=steering_fresh,
             wheels_fresh=wheels_fresh,
         )
+
+    def _model_checks(self, t: _Tick) -> tuple[float, float, float, float, bool]:
+        """The model-based checks (yaw rate, ay, steering), only while moving without sliding (at
+        standstill their counts restart, while sliding they hold); (kinematic and wheel residuals,
+        model ratio, steering ratio: NaN where not checked; the steering fault)."""
+        if t.moving and not t.sliding:
+            res_k, res_w, band, model_ratio = self._yaw_rate_model(t)
+            self._ay_model(t, res_w, band)
+            steering_ratio = self._steering_check(t)
+            return res_k, res_w, model_ratio, steering_ratio, (
+                self._steer_disagree >= self.config.steering_debounce_cycles
+            )
+        if not t.moving:
+            self._disagree = self._steer_disagree = self._ay_disagree = 0
+        return math.nan, math.nan, math.nan, math.nan, False
 
     def _linear(self, t: _Tick) -> bool:
         """Quasi-steady driving in the steering's linear range without brake intervention."""
