@@ -10,6 +10,7 @@ random affine maps kept mostly inside the force limits; some regions share the z
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import subprocess
 from pathlib import Path
@@ -20,12 +21,17 @@ from synthetic_law import synthetic_law
 
 from ecu import codegen
 from ecu.config import ControllerConfig
-from ecu.explicit import artifact, packed
+from ecu.explicit import artifact, packed, roads
 from ecu.explicit.synth import controller_constants
 
 REPO = Path(__file__).resolve().parents[2]
 FIRMWARE_DIR = REPO / "firmware_c"
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
+
+
+def committed_law_hashes() -> frozenset[str]:
+    """The stored ``law_hash`` of every committed law artifact (the dry law and the roads' laws)."""
+    return frozenset(json.loads(r.law_path.read_text())["law_hash"] for r in roads.synthesised())
 
 
 def controller_block(c: ControllerConfig) -> dict[str, float]:

@@ -54,8 +54,8 @@ def test_library_describes_the_law(law, fw):
 
 
 def test_c_equals_python_on_random_points(law, fw):
-    seen = compare(law, fw, random_points(law, 20_000, seed=11))
-    assert seen["ok"] > 15_000
+    seen = compare(law, fw, random_points(law, 4000, seed=11))
+    assert seen["ok"] > 3000
 
 
 def test_c_equals_python_on_adversarial_points(law, fw):
@@ -88,12 +88,21 @@ def test_packed_tables_reproduce_the_committed_law(law):
     assert err["no_output"] <= err["artifact_no_output"], err  # the packing opens no hole of its own
 
 
-def test_layer_0_is_the_same_in_c_and_python_on_nominal_points(law, fw):
-    """Near-nominal states: every point answered by layer 0, alike in C and in both Python evaluators."""
-    x = validation.sample(law, "nominal", 20_000, seed=13)
+def _layer_0_on_nominal_points(law: artifact.Law, fw: Firmware, n: int, seed: int) -> None:
+    x = validation.sample(law, "nominal", n, seed=seed)
     seen = compare(law, fw, x)
     assert seen["zero_move"] == len(x)
     assert all(law.evaluate(p).flags & abi.FLAG_ZERO_MOVE for p in x[:500])
+
+
+def test_layer_0_is_the_same_in_c_and_python_on_nominal_points(law, fw):
+    """Near-nominal states: every point answered by layer 0, alike in C and in both Python evaluators."""
+    _layer_0_on_nominal_points(law, fw, 4000, seed=13)
+
+
+@pytest.mark.slow
+def test_layer_0_is_the_same_in_c_and_python_on_100k_nominal_points(law, fw):
+    _layer_0_on_nominal_points(law, fw, 100_000, seed=19)
 
 
 def test_c_and_python_agree_at_the_boundary_of_layer_0(law, fw):

@@ -174,8 +174,9 @@ def test_road_c_equals_python(road_law, road_fw):
 def test_road_c_law_against_the_nlp_at_a_handful_of_points(road, road_law, road_fw):
     """brakehil validate --road on the C tables at the road's friction. In the box: an output
     everywhere, the errors within the synthesis tolerances, few missed interventions (the law's
-    solution tolerance, rho 0.4 of full force, admits a law below 100 N where the NLP brakes
-    with up to ~2.9 kN). Near-nominal driving: no nuisance braking (layer 0 answers, 0 N)."""
+    solution tolerance rho, a fraction of full force, admits a law below 100 N where the NLP
+    brakes with up to rho times full force). Near-nominal driving: no nuisance braking (layer 0
+    answers, 0 N)."""
     cfg = load(ControllerConfig, road.controller_path)
     from ecu.ocp import Ocp
 

@@ -7,7 +7,7 @@ import pytest
 
 from ecu.config import DEFAULT_PATH as CONTROLLER_PATH
 from ecu.config import ControllerConfig
-from ecu.explicit import artifact, packed, synth
+from ecu.explicit import artifact, synth
 from hil import settings
 
 
@@ -33,11 +33,9 @@ def test_committed_law_matches_the_configuration(committed):
 def test_committed_law_covers_the_configured_box(committed):
     scfg = settings.load(synth.SynthConfig, synth.DEFAULT_PATH)
     assert committed.box_lo == scfg.box.lo and committed.box_hi == scfg.box.hi
-    # complexity: the firmware's budgets (a brake-ECU-class MCU), not a region count (the box is
-    # larger than the seed's: it covers the production sensor set's car down to 37.8 km/h)
-    p = packed.pack(committed)
-    assert p.table_bytes <= packed.TABLE_BUDGET_BYTES
-    assert p.ops.depth_max + p.ops.rows_worst <= 250, p.ops
+    # its complexity is judged by the firmware's budgets (a brake-ECU-class MCU), not by a region
+    # count: tests/firmware/test_fw_committed.py checks the table bytes and the worst case of the
+    # generated tables
     assert committed.controller == synth.controller_constants(
         settings.load(ControllerConfig, CONTROLLER_PATH)
     )

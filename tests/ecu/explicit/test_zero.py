@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -27,9 +28,14 @@ def k(ccfg) -> dict[str, float]:
     return block
 
 
+@functools.cache
+def _committed() -> artifact.Law:
+    """The committed law, loaded (and validated) once for the module."""
+    return artifact.load(synth.LAW_PATH)
+
+
 def _points(n: int, seed: int, set_name: str) -> np.ndarray:
-    law = artifact.load(synth.LAW_PATH)
-    return validation.sample(law, set_name, n, seed)
+    return validation.sample(_committed(), set_name, n, seed)
 
 
 def test_input_cost_is_the_quadratic_form(ccfg, lm):
@@ -90,7 +96,7 @@ def test_bound_holds_at_the_nlp_optimum(lm, k):
 
 def test_nominal_driving_is_the_zero_move(lm):
     """Near-nominal states: the committed law gives exactly 0 N from layer 0, and the NLP agrees."""
-    law = artifact.load(synth.LAW_PATH)
+    law = _committed()
     assert law.zero_move is not None
     for x in _points(40, 9, "nominal"):
         ev = law.evaluate(x)
@@ -126,7 +132,7 @@ def test_limit_moves_only_what_exceeds_the_bound():
 
 
 def test_artifact_block_round_trips_and_is_checked(tmp_path):
-    law = artifact.load(synth.LAW_PATH)
+    law = _committed()
     again = artifact.from_mapping(
         {**law.to_mapping(), "law_hash": law.law_hash}, "law.json"
     )
@@ -150,7 +156,7 @@ def test_flops_count_the_horizon(k):
 
 @pytest.fixture(scope="module")
 def committed() -> artifact.Law:
-    return artifact.load(synth.LAW_PATH)
+    return _committed()
 
 
 @pytest.mark.slow
