@@ -32,22 +32,30 @@ tolerances:
   # violation in units of the largest brake force. They bound the error at the test points,
   # which include the box vertices where the local QP extrapolates furthest; inside the boxes
   # the errors are several times smaller (brakehil validate reports them). The values are
-  # set by the flash the firmware tables may take (1 MiB for one road's law,
-  # TABLE_BUDGET_BYTES in ecu/explicit/packed.py) and by the seed's complexity (4,886 regions):
+  # set by the accuracy of the deployed law against the NLP within the flash the firmware
+  # tables may take (1 MiB for one road's law, TABLE_BUDGET_BYTES in ecu/explicit/packed.py)
+  # and the worst-case operation count (250 k-d nodes + half-planes); the seed's complexity
+  # (4,886 regions) is exceeded for accuracy. In the box alpha_R <= 0.12 rad, v >= 14 m/s:
   #   eps/rho/gamma 0.6/0.3/0.3: 4,872 regions, 334 kB; validate: solution error p99 0.13,
   #     cost error p99 0.14; R13-H in-process vs implicit: |dJ| <= 0.0005 pp, RMS of the
   #     pressure-request difference 1.8 bar (worst run 2.4);
-  #   0.8/0.4/0.4 (these): 3,624 regions, 244 kB; solution error p99 0.25, cost error p99 0.49;
+  #   0.8/0.4/0.4: 3,624 regions, 244 kB; solution error p99 0.25, cost error p99 0.49;
   #     |dJ| <= 0.0005 pp, RMS 3.1 bar (worst run 5.6), every run passes, no fallback;
   #   0.9/0.45/0.45: 3,035 regions, 205 kB; |dJ| <= 0.012 pp, RMS 3.2 bar (worst 5.6), and
   #     16 ticks where layer 3 refused a law value (+200 N: a driving force) and fell back.
-  # (the three with the box alpha_R <= 0.12 rad, v >= 14 m/s). With alpha_R <= 0.15 rad and
-  # v >= 10.5 m/s, 0.8/0.4/0.4 gives 5,515 regions; the partitions beyond the rear-slip bound
-  # hold up to about 300 regions.
-  # Tighter values exceed the seed's complexity (rho 0.25: about 5,700 regions at 0.12 rad).
+  # In this box (alpha_R <= 0.15 rad, v >= 10.5 m/s), with layer 0 and merge_tol 0.08;
+  # validate on the C tables, 10^4 points of the box, seed 1:
+  #   0.8/0.4/0.4: 5,515 regions, 411 kB, worst case 8 + 217; solution error p99 0.23
+  #     (max 0.42), cost error p99 0.28, 12 missed interventions, 10 nuisance points (8.6 bar);
+  #   0.8/0.2/0.2 (these): 11,584 regions, 764 kB, worst case 10 + 221; solution error p99
+  #     0.098 (max 0.26), cost error p99 0.12, no missed intervention, 11 nuisance points
+  #     (4.5 bar); the nominal set is answered by layer 0 (0 bar) in both. R13-H in-process
+  #     (A = 24.6 deg, both directions) vs implicit: every run passes, |dJ| <= 0.0007 pp;
+  #     1 Hz lane change 40 deg: up to 8.5 bar above the implicit's request at a tick (0.8/0.4/0.4:
+  #     23.2 bar), the same brake time, 0.04 km/h less speed lost (0.8/0.4/0.4: 0.23 km/h more).
   eps: 0.8
-  rho: 0.4
-  gamma: 0.4
+  rho: 0.2
+  gamma: 0.2
 
 # eps is relative to max(V*, cost_floor): V of a moderate intervention is ~0.1-0.4.
 cost_floor: 0.05

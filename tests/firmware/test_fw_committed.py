@@ -3,6 +3,7 @@ agrees with the Python reference evaluator on random and adversarial points."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 
 import numpy as np
@@ -46,7 +47,10 @@ def test_generated_tables_are_current(law, gen):
 
 def test_entry_grid_shortens_the_descent(law, gen):
     assert gen.ops.depth_max < law.tree.depth_max() + 1
-    assert "extern const uint8_t enmpc_grid_node[" in gen.header  # one byte per cell
+    # one entry per cell, in the smallest type that holds a node index
+    n_nodes = int(re.search(r"#define ENMPC_N_NODES \((\d+)u\)", gen.header).group(1))
+    ctype = "uint8_t" if n_nodes <= 1 << 8 else "uint16_t"
+    assert f"extern const {ctype} enmpc_grid_node[" in gen.header
 
 
 def test_library_describes_the_law(law, fw):
@@ -157,7 +161,7 @@ def test_law_is_continuous_across_the_boundary_of_layer_0(law, fw):
 
 
 def test_region_law_is_limited_to_the_bound_of_layer_0(law, fw):
-    x = validation.sample(law, "box", 5000, seed=18)
+    x = validation.sample(law, "box", 20_000, seed=18)
     res = fw.evaluate_batch(x)
     limited = (res.flags & abi.FLAG_ZERO_BOUND) != 0
     assert limited.sum() > 20
