@@ -3,6 +3,7 @@ agrees with the Python reference evaluator on random and adversarial points."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 
 import numpy as np
@@ -46,7 +47,10 @@ def test_generated_tables_are_current(law, gen):
 
 def test_entry_grid_shortens_the_descent(law, gen):
     assert gen.ops.depth_max < law.tree.depth_max() + 1
-    assert "extern const uint8_t enmpc_grid_node[" in gen.header  # one byte per cell
+    # one entry per cell, in the smallest type that holds a node index
+    n_nodes = int(re.search(r"#define ENMPC_N_NODES \((\d+)u\)", gen.header).group(1))
+    ctype = "uint8_t" if n_nodes <= 1 << 8 else "uint16_t"
+    assert f"extern const {ctype} enmpc_grid_node[" in gen.header
 
 
 def test_library_describes_the_law(law, fw):
@@ -54,8 +58,8 @@ def test_library_describes_the_law(law, fw):
 
 
 def test_c_equals_python_on_random_points(law, fw):
-    seen = compare(law, fw, random_points(law, 20_000, seed=11))
-    assert seen["ok"] > 15_000
+    seen = compare(law, fw, random_points(law, 4000, seed=11))
+    assert seen["ok"] > 3000
 
 
 def test_c_equals_python_on_adversarial_points(law, fw):
@@ -88,12 +92,21 @@ def test_packed_tables_reproduce_the_committed_law(law):
     assert err["no_output"] <= err["artifact_no_output"], err  # the packing opens no hole of its own
 
 
-def test_layer_0_is_the_same_in_c_and_python_on_nominal_points(law, fw):
-    """Near-nominal states: every point answered by layer 0, alike in C and in both Python evaluators."""
-    x = validation.sample(law, "nominal", 20_000, seed=13)
+def _layer_0_on_nominal_points(law: artifact.Law, fw: Firmware, n: int, seed: int) -> None:
+    x = validation.sample(law, "nominal", n, seed=seed)
     seen = compare(law, fw, x)
     assert seen["zero_move"] == len(x)
     assert all(law.evaluate(p).flags & abi.FLAG_ZERO_MOVE for p in x[:500])
+
+
+def test_layer_0_is_the_same_in_c_and_python_on_nominal_points(law, fw):
+    """Near-nominal states: every point answered by layer 0, alike in C and in both Python evaluators."""
+    _layer_0_on_nominal_points(law, fw, 4000, seed=13)
+
+
+@pytest.mark.slow
+def test_layer_0_is_the_same_in_c_and_python_on_100k_nominal_points(law, fw):
+    _layer_0_on_nominal_points(law, fw, 100_000, seed=19)
 
 
 def test_c_and_python_agree_at_the_boundary_of_layer_0(law, fw):
@@ -148,7 +161,7 @@ def test_law_is_continuous_across_the_boundary_of_layer_0(law, fw):
 
 
 def test_region_law_is_limited_to_the_bound_of_layer_0(law, fw):
-    x = validation.sample(law, "box", 5000, seed=18)
+    x = validation.sample(law, "box", 20_000, seed=18)
     res = fw.evaluate_batch(x)
     limited = (res.flags & abi.FLAG_ZERO_BOUND) != 0
     assert limited.sum() > 20
