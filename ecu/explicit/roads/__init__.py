@@ -7,8 +7,9 @@ The dry law is ``ecu/explicit/law.json`` (settings ``ecu/explicit/synth.yaml`` a
 - ``controller.yaml``: the controller's settings on that road, exactly
   :func:`ecu.friction.config_for_friction` of ``ecu/controller.yaml`` (tyre peaks and ay_max
   scaled by the level; a test checks it);
-- ``synth.yaml``: the synthesis settings, the dry law's but for the parameter box, which
-  covers the states the car reaches while that level is selected;
+- ``synth.yaml``: the synthesis settings: the parameter box covers the states the car reaches
+  while that level is selected; the rest is the dry law's, except where the file says otherwise
+  (its tolerances);
 - ``law.json``: the law artifact ``brakehil synth`` writes from these two files,
 
 its generated tables in ``firmware_c/generated/mu<level>/`` (``brakehil codegen --road

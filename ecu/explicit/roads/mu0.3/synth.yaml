@@ -1,5 +1,6 @@
 # Explicit NMPC synthesis for the road of friction mu = 0.3 (controller settings: controller.yaml
-# next to this file). Everything but the box is the dry law's (ecu/explicit/synth.yaml).
+# next to this file). Everything but the box and rho/gamma is the dry law's (ecu/explicit/synth.yaml);
+# rho and gamma are 0.4 here (the dry law: 0.2).
 # Parameters x_p = [e_psidot (rad/s), alpha_R (rad), v (m/s), delta (rad, road wheel)], SI.
 
 # The envelope of the friction-scheduled implicit NMPC (brakehil --controller implicit_adaptive)
