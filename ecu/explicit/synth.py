@@ -558,9 +558,9 @@ def synthesize(
     in any order, starting the evaluations ``expand(result)`` returns as soon as a result is in (see
     :mod:`ecu.explicit.parallel`); the default evaluates in this process. The law does not depend
     on the order (every box is keyed by its path in the tree).
-    ``progress(done, total, note)``, if given, is called after every box (evaluated or taken
-    from the checkpoint) and whenever splits add boxes: ``total`` is the number of boxes known
-    so far, ``note`` the boxes still queued in the current level and the worst accepted error.
+    ``progress(done, total, note)``, if given, is called at the start and after every evaluated
+    box: ``done`` counts the boxes evaluated or taken from the checkpoint, ``total`` the boxes
+    known so far, ``note`` the evaluations under way and the worst accepted error.
     """
     t0 = time.perf_counter()
     inner, initial = initial_partition(ccfg, scfg)
@@ -568,7 +568,7 @@ def synthesize(
     full_lo, full_hi = scfg.box.lo, scfg.box.hi
     leaves: dict[str, BoxResult] = {}
     boxes: dict[str, Box] = {b.path: b for b in initial}
-    count = {"evaluated": 0, "from_ck": 0, "submitted": 0, "total": len(initial)}
+    count = {"evaluated": 0, "from_ck": 0, "submitted": 0}
     worst_seen = 0.0
     stopped = False
 
@@ -586,7 +586,6 @@ def synthesize(
             inner[r.path] = (r.axis, s)
             for child in (left, right):
                 boxes[child.path] = child
-                count["total"] += 1
                 if child.path in ck.done:
                     count["from_ck"] += 1
                     done.append(ck.done[child.path])
@@ -617,14 +616,14 @@ def synthesize(
             worst_seen = max(worst_seen, r.worst)
         more = submit(settle([r]))
         if progress is not None:
-            progress(count["evaluated"] + count["from_ck"], count["total"], note())
+            progress(count["evaluated"] + count["from_ck"], len(boxes), note())
         return more
 
     from_checkpoint = [ck.done[b.path] for b in initial if b.path in ck.done]
     count["from_ck"] += len(from_checkpoint)
     first = submit([b for b in initial if b.path not in ck.done] + settle(from_checkpoint))
     if progress is not None:
-        progress(count["from_ck"], count["total"], note())
+        progress(count["from_ck"], len(boxes), note())
     for _ in (run_map or parallel.serial)(evaluate_box, first, finished):
         pass
     evaluated, from_ck = count["evaluated"], count["from_ck"]
