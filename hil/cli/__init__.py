@@ -193,7 +193,11 @@ def dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    try:  # the subcommands' modules load the shipped settings files they are built on
+        parser = build_parser()
+    except ConfigError as exc:
+        sys.stderr.write(f"brakehil: configuration error: {exc}\n")
+        return 2
     return dispatch(parser, parser.parse_args(argv))
 
 
