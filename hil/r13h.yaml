@@ -75,13 +75,8 @@ campaign:
   a_deg: 24.5                # steering amplitude A of the plant's SUV (its slowly increasing steer)
   amplitude_A: 5.0           # 5A: the ESC brakes hard in the dwell, where the faults hit
   t_start_s: 0.5             # steer from 0.5 s: the dwell is then 1.57-2.07 s
-  # The fault catalogue's timings (hil/faults/campaign.py; each case's window stays with its fault).
+  # The fault catalogue's common timings (hil/faults/catalogue.yaml, where a frame case may give
+  # its own onset_s and run_s, a sensor case its own onset_s and settle_s).
   onset_s: 1.6               # onset of every frame and sensor fault: in the dwell, where the ESC brakes hardest at 5A
-  gain_onset_s: 1.0          # the yaw-rate gain error's: from the steer's reversal, so the yaw travel it scales is large
   run_s: 3.2                 # a case's run span (lockstep and realtime)
-  kill_ecu_run_s: 6.0        # kill -9 of the ECU: its restart and recovery need longer
-  # A sensor case runs at least settle_s beyond its window's end, for the recovery; longer where the
-  # ECU has learnt part of the yaw-rate offset, which it unlearns after the fault has cleared.
-  settle_s: 0.6
-  settle_yaw_offset_s: 5.5
-  settle_yaw_drift_s: 3.0
+  settle_s: 0.6              # a sensor case runs at least this long beyond its window's end, for the recovery

@@ -134,7 +134,10 @@ def _check_ranges(obj: Any, path: Path, prefix: str = "") -> None:
             _check_ranges(value, path, key + ".")
             continue
         values = value if isinstance(value, tuple) else (value,)
-        for v in values:
+        for i, v in enumerate(values):
+            if dataclasses.is_dataclass(v):  # a list of mappings: each item's own fields
+                _check_ranges(v, path, f"{key}[{i}].")
+                continue
             if isinstance(v, bool) or not isinstance(v, int | float):
                 continue
             if not math.isfinite(v):

@@ -95,22 +95,14 @@ class CampaignSettings:
     a_deg: float = field(metadata=meta("deg", gt=0.0, le=100.0))
     amplitude_A: float = field(metadata=meta("A", gt=0.0, le=20.0))
     t_start_s: float = field(metadata=meta("s", ge=0.0, le=5.0))
-    # the fault catalogue's timings (hil/faults/campaign.py), on the run's axis
+    # the fault catalogue's common timings (hil/faults/catalogue.yaml), on the run's axis
     onset_s: float = field(metadata=meta("s", gt=0.0, le=10.0))
-    gain_onset_s: float = field(metadata=meta("s", gt=0.0, le=10.0))
     run_s: float = field(metadata=meta("s", gt=0.0, le=30.0))
-    kill_ecu_run_s: float = field(metadata=meta("s", gt=0.0, le=30.0))
     settle_s: float = field(metadata=meta("s", ge=0.0, le=30.0))
-    settle_yaw_offset_s: float = field(metadata=meta("s", ge=0.0, le=30.0))
-    settle_yaw_drift_s: float = field(metadata=meta("s", ge=0.0, le=30.0))
 
     def __post_init__(self) -> None:
-        for name in ("onset_s", "gain_onset_s"):
-            if getattr(self, name) >= min(self.run_s, self.kill_ecu_run_s) > 0.0:
-                raise ValueError(
-                    f"{name} = {getattr(self, name)} s is not within a run "
-                    f"(run_s = {self.run_s} s, kill_ecu_run_s = {self.kill_ecu_run_s} s)"
-                )
+        if self.onset_s >= self.run_s > 0.0:
+            raise ValueError(f"onset_s = {self.onset_s} s is not within a run (run_s = {self.run_s} s)")
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,9 @@
 """The fault campaign: every fault class injected into a closed-loop run, the reactions measured.
 
-Each case is one run of a sine with dwell (hil/r13h.yaml ``campaign``: 5A of the SUV's A,
-faults injected while the ESC brakes, in the dwell); a fault-free baseline run per loop
-comes first. Two loops share the run flow and the evaluation (:class:`_CaseLoop`):
+Each case of the catalogue (hil/faults/catalogue.yaml, :mod:`hil.faults.catalogue`) is one run
+of a sine with dwell (hil/r13h.yaml ``campaign``: 5A of the SUV's A, faults injected while the
+ESC brakes, in the dwell); a fault-free baseline run per loop comes first. Two loops share
+the run flow and the evaluation (:class:`_CaseLoop`):
 
 - :class:`FaultLoop` runs the plant and the ECU as OS processes (the harness's
   :class:`hil.harness.NodeSession`) on two udp bus segments joined by the
@@ -88,6 +89,7 @@ from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
 from hil import controllers, settings
 from hil.closedloop import steering_samples
+from hil.faults import catalogue
 from hil.faults.attacks import AttackResult
 from hil.faults.injector import SENSOR_KINDS, Fault, Gateway, GatewayProcess, InjectionLog, flood, frame_bits
 from hil.faults.inprocess import RunClock, Segment, StampedTap
@@ -100,7 +102,6 @@ from plant.node import PlantNode, PlantNodeConfig
 from plant.node import save_trace as save_plant_trace
 from plant.params import DEFAULT_PATH as PLANT_CONFIG
 from plant.params import PlantParams
-from plant.sensors import SensorFault
 from plant.vehicle import Plant
 
 BITRATE_BPS = 500_000  # nominal bitrate of the brakehil bus (a chassis CAN at 500 kbit/s)
@@ -127,115 +128,11 @@ def campaign_profile(duration_s: float, a_deg: float = A_DEG, test: TestSettings
 
 
 # -- the cases -----------------------------------------------------------------------------
-T_ON = TEST.campaign.onset_s  # onset (hil/r13h.yaml campaign.onset_s): in the dwell
 L, R = "lockstep", "realtime"
-CASES: tuple[Fault, ...] = (
-    Fault("drop_random", "drop", L, "discard", T_ON, 0.5, message="VEH_Inertial", share=0.4, seed=11),
-    Fault("drop_burst", "drop", L, "degraded", T_ON, 0.1),
-    Fault("delay", "delay", R, "degraded", T_ON, 0.5, message="VEH_Steering", delay_s=0.1),
-    Fault("duplicate", "duplicate", L, "discard", T_ON, 0.3, message="VEH_WheelSpeeds"),
-    Fault("reorder", "reorder", L, "degraded", T_ON, 0.5, message="VEH_Inertial"),
-    Fault("crc", "crc", L, "degraded", T_ON, 0.5, message="VEH_Steering"),
-    Fault("counter_freeze", "counter_freeze", L, "degraded", T_ON, 0.5, message="VEH_Inertial"),
-    Fault("counter_jump", "counter_jump", L, "discard", T_ON, 0.3, message="VEH_WheelSpeeds"),
-    Fault("length", "length", L, "degraded", T_ON, 0.5, message="VEH_BrakePressure", length=6),
-    Fault("unknown_id", "unknown_id", L, "discard", T_ON, 0.3, message="VEH_Steering", seed=5),
-    Fault("flood", "flood", R, "discard", T_ON, 0.5, load=0.98),
-    Fault("stale", "drop", L, "degraded", T_ON, 0.5, message="VEH_WheelSpeeds"),
-    Fault("stuck", "stuck", L, "degraded", T_ON, 0.4, message="VEH_Inertial", signal="VEH_YawRate"),
-    Fault(
-        "out_of_range",
-        "raw_value",
-        L,
-        "degraded" if SIDESLIP_REQUIRED else "discard",
-        T_ON,
-        0.5,
-        message="VEH_Sideslip",
-        signal="VEH_Beta",
-        raw_value=25000,  # 250 deg, DBC range +-180
-    ),
-    Fault(
-        "invalid_value",
-        "raw_value",
-        L,
-        "degraded" if SIDESLIP_REQUIRED else "none_defined",
-        T_ON,
-        0.5,
-        message="VEH_Sideslip",
-        signal="VEH_Sideslip_Status",
-        raw_value=2,  # INVALID
-    ),
-    Fault("request_stop", "drop", L, "failsafe", T_ON, 0.2, message="ESC_BrakeRequest"),
-    Fault(
-        "request_out_of_range",
-        "raw_value",
-        L,
-        "failsafe",
-        T_ON,
-        0.2,
-        message="ESC_BrakeRequest",
-        signal="ESC_P_Req_FL",
-        raw_value=4000,  # 400 bar
-    ),
-    Fault("kill_ecu", "kill_ecu", R, "failsafe", T_ON, 0.1),
-    Fault("kill_plant", "kill_plant", R, "degraded", T_ON, 0.1),
-)
-
-
-def _sensor(
-    name: str,
-    kind: str,
-    signal: str,
-    duration_s: float,
-    value: float = 0.0,
-    *,
-    start_s: float = T_ON,
-    wheel: str = "FL",
-    seed: int = 1,
-) -> Fault:
-    """A sensor fault of the campaign: in the plant's sensor model from ``start_s`` for ``duration_s``."""
-    fault = SensorFault(kind, signal, start_s, duration_s, value, wheel=wheel, seed=seed)
-    return Fault(name, "sensor", L, "degraded", start_s, duration_s, sensor=fault)
-
-
-# The sensor faults (plant.sensors.SensorFault): the frames carry them with intact E2E and SecOC,
-# the ECU's plausibility monitors must find them (ecu/SAFETY.md); in-process only (the sensor
-# model runs in the plant node of this process). Onset in the dwell, as the frame faults, but
-# the gain error's: from the steer's reversal (campaign.gain_onset_s), so that the yaw travel it
-# scales is large (once the car runs straight a gain error changes nothing: ecu/SAFETY.md). Each window lasts
-# until the detection has had its chance (the offsets, the gain error and the dropout are
-# caught once the car has settled after the manoeuvre, the drift once it has grown past the
-# bands), and the run lasts campaign.settle_s (SETTLE_S where longer) beyond it for the
-# recovery (longer where the ECU has learnt part of the yaw-rate offset, which it unlearns
-# after the fault has cleared).
-SETTLE_S = {
-    "sensor_yaw_offset_5dps": TEST.campaign.settle_yaw_offset_s,
-    "sensor_yaw_drift_1dps_per_s": TEST.campaign.settle_yaw_drift_s,
-}
-SENSOR_CASES: tuple[Fault, ...] = (
-    _sensor("sensor_yaw_stuck", "stuck", "yaw_rate", 0.4),
-    _sensor("sensor_yaw_offset_5dps", "offset", "yaw_rate", 2.5, 5.0),
-    _sensor("sensor_yaw_drift_1dps_per_s", "drift", "yaw_rate", 6.0, 1.0),
-    _sensor("sensor_yaw_gain_1.5", "gain", "yaw_rate", 3.0, 1.5, start_s=TEST.campaign.gain_onset_s),
-    _sensor("sensor_yaw_noise_burst_5dps", "noise", "yaw_rate", 0.5, 5.0, seed=7),
-    _sensor("sensor_swa_offset_15deg", "offset", "swa", 2.0, 15.0),
-    _sensor("sensor_wheel_dropout_RL", "dropout", "wheel_speed", 2.0, wheel="RL"),
-)
-CASES = CASES + SENSOR_CASES
-QUICK = ("drop_burst", "crc", "counter_freeze", "unknown_id", "stale", "request_stop")
-# run spans (s, hil/r13h.yaml campaign): per mode, or per sensor case: its window's end + its
-# settling time where later
-_RUN, _SETTLE = TEST.campaign.run_s, TEST.campaign.settle_s
-RUN_S = {
-    "lockstep": _RUN,
-    "realtime": _RUN,
-    "kill_ecu": TEST.campaign.kill_ecu_run_s,
-    **{
-        c.name: round(c.end_s + SETTLE_S.get(c.name, _SETTLE), 6)
-        for c in SENSOR_CASES
-        if c.end_s + SETTLE_S.get(c.name, _SETTLE) > _RUN
-    },
-}
+CATALOGUE = catalogue.load(TEST.campaign, sideslip_required=SIDESLIP_REQUIRED)  # hil/faults/catalogue.yaml
+CASES: tuple[Fault, ...] = CATALOGUE.cases
+SENSOR_CASES: tuple[Fault, ...] = CATALOGUE.sensor_cases  # in the plant's sensor model: in-process only
+QUICK = CATALOGUE.quick
 # Cases that need the wall clock or OS processes: run over udp whatever the bus chosen.
 NEEDS_PROCESSES = "realtime mode: the wall clock and OS processes (delay, flood, kill -9)"
 
@@ -1132,13 +1029,13 @@ def run_campaign(
         with loop:
             if progress is not None:
                 progress(f"baseline ({mode}, bus {loop.bus})")
-            baselines.append(loop.run(None, RUN_S[mode]))  # no fault: no alarm, nothing unsafe or lost
+            # no fault: no alarm, nothing unsafe or lost
+            baselines.append(loop.run(None, TEST.campaign.run_s))
             reference = loop.last_requests
             for case in todo:
                 if progress is not None:
                     progress(case.name)
-                duration = RUN_S.get(case.name, RUN_S.get(case.kind, RUN_S[mode]))
-                results.append(loop.run(case, duration))
+                results.append(loop.run(case, CATALOGUE.run_s[case.name]))
                 if loop.bus != bus:  # the fast path was chosen, and this case cannot take it
                     results[-1].extra["why_udp"] = NEEDS_PROCESSES
                 if mode == L:  # deterministic: any difference from the fault-free run is the fault's

@@ -23,6 +23,7 @@ from ecu.config import ControllerConfig
 from ecu.nodeconfig import DEFAULT_PATH as ECU_NODE_YAML
 from ecu.nodeconfig import NodeConfig
 from hil import settings
+from hil.faults import catalogue
 from hil.settings import ConfigError
 from hil.testconfig import DEFAULT_PATH as R13H_YAML
 from hil.testconfig import TestSettings
@@ -221,9 +222,9 @@ CASES = [
         "r13h-fault-settle-negative",
         R13H_YAML,
         TestSettings,
-        "campaign.settle_yaw_offset_s",
+        "campaign.settle_s",
         -1.0,
-        "campaign.settle_yaw_offset_s",
+        "campaign.settle_s",
         "must be >= 0.0 s",
     ),
 ]
@@ -290,6 +291,69 @@ def test_bad_synthesis_settings(cid, key, value, want_key, want_reason, tmp_path
     _assert_names(info.value, path, want_key, want_reason)
 
 
+def _frame(i: int, **changes):
+    def edit(data: dict) -> None:
+        data["frame_faults"][i].update(changes)
+
+    return edit
+
+
+def _sensor(i: int, **changes):
+    def edit(data: dict) -> None:
+        data["sensor_faults"][i].update(changes)
+
+    return edit
+
+
+def _duplicate(data: dict) -> None:
+    data["frame_faults"].append(dict(data["frame_faults"][0]))
+
+
+def _quick(data: dict) -> None:
+    data["quick"].append("no_such_case")
+
+
+CATALOGUE_CASES = [
+    ("unknown-key", _frame(2, dely_s=0.1), "frame_faults[2].dely_s", "unknown key"),
+    ("window-negative", _frame(0, window_s=-0.5), "frame_faults[0].window_s", "must be > 0.0 s"),
+    ("share-text", _frame(0, share="40 %"), "frame_faults[0].share", "wrong type"),
+    ("bad-reaction", _frame(1, reaction="ignore"), "frame_faults[1].reaction", "wrong type"),
+    (
+        "unknown-message",
+        _frame(3, message="VEH_Wheels"),
+        "frame_faults[3].message",
+        "not a message of the DBC",
+    ),
+    (
+        "unknown-signal",
+        _frame(12, signal="VEH_Yaw"),
+        "frame_faults[12].signal",
+        "not a signal of VEH_Inertial",
+    ),
+    ("unknown-kind", _frame(1, kind="garble"), "frame_faults[1]", "unknown kind 'garble'"),
+    ("onset-after-run", _frame(1, onset_s=3.5), "frame_faults[1]", "not within the case's run of 3.2 s"),
+    ("sensor-unknown-signal", _sensor(0, signal="yaw"), "sensor_faults[0]", "unknown signal 'yaw'"),
+    ("sensor-settle-negative", _sensor(1, settle_s=-1.0), "sensor_faults[1].settle_s", "must be >= 0.0 s"),
+    ("duplicate-name", _duplicate, "frame_faults[19].name", "'drop_random' is listed twice"),
+    ("unknown-quick", _quick, "quick[6]", "'no_such_case' is not a case of the catalogue"),
+]
+
+
+@pytest.mark.parametrize(
+    ("cid", "edit", "want_key", "want_reason"), CATALOGUE_CASES, ids=[c[0] for c in CATALOGUE_CASES]
+)
+def test_bad_fault_catalogue(cid, edit, want_key, want_reason, tmp_path):
+    campaign = settings.load(TestSettings, R13H_YAML).campaign
+    catalogue.load(campaign, sideslip_required=False)  # the shipped file is fine
+    data = yaml.safe_load(catalogue.DEFAULT_PATH.read_text())
+    edit(data)
+    path = tmp_path / "catalogue.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    with pytest.raises(ConfigError) as info:
+        catalogue.load(campaign, sideslip_required=False, path=path)
+    _assert_names(info.value, path, want_key, want_reason)
+
+
 def test_missing_file_is_named(tmp_path):
     path = tmp_path / "nowhere.yaml"
     with pytest.raises(ConfigError) as info:
@@ -343,3 +407,16 @@ def test_cli_sim_with_a_bad_test_config(tmp_path):
         str(path),
     )
     _clean_usage_error(r, "configuration error", str(path), "extra_section", "unknown key")
+
+
+def test_cli_names_a_broken_shipped_file(monkeypatch, capsys):
+    """A shipped file a subcommand's module loads on import is a clean message too (exit 2)."""
+    import hil.cli as cli
+
+    def broken() -> None:
+        raise ConfigError(Path("hil/faults/catalogue.yaml"), "quick[0]", "'x' is not a case of the catalogue")
+
+    monkeypatch.setattr(cli, "build_parser", broken)
+    assert cli.main(["faults"]) == 2
+    err = capsys.readouterr().err
+    assert "configuration error: hil/faults/catalogue.yaml: quick[0]" in err and "Traceback" not in err
