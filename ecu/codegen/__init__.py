@@ -13,7 +13,9 @@ The files written:
   version, the flag bits, the fallback hold), the same for every law.
 
 Beside them, one file for the evaluator whatever the law, written by :func:`write_consts`:
-``firmware_c/include/enmpc_consts.h``, the wheel order (:mod:`ecu.firmware_abi`); it lives with
+``firmware_c/include/enmpc_consts.h``, the wheel order (:mod:`ecu.firmware_abi`) and the hydraulic
+unit's request deadband (ecu/controller.yaml ``brakes.p_deadband_bar``, passed in: every road
+shares it); it lives with
 the hand-written headers so that every build (each road's tables, a test's temporary ones)
 compiles against the same one.
 
@@ -138,16 +140,17 @@ def generate_file(
     return generate(artifact.load(law_path), search=search, tree_rows=tree_rows)
 
 
-def consts_stale(path: Path = CONSTS_HEADER) -> bool:
-    """True when the constants header at ``path`` differs from what :mod:`ecu.firmware_abi` generates."""
-    return not path.exists() or path.read_text() != emit.consts_header()
+def consts_stale(p_deadband_bar: float, path: Path = CONSTS_HEADER) -> bool:
+    """True when the constants header at ``path`` differs from what :mod:`ecu.firmware_abi` and the
+    request deadband ``p_deadband_bar`` (ecu/controller.yaml ``brakes``) generate."""
+    return not path.exists() or path.read_text() != emit.consts_header(p_deadband_bar)
 
 
-def write_consts(path: Path = CONSTS_HEADER) -> bool:
+def write_consts(p_deadband_bar: float, path: Path = CONSTS_HEADER) -> bool:
     """Write the constants header (only when its content changed); True if it was written."""
-    if not consts_stale(path):
+    if not consts_stale(p_deadband_bar, path):
         return False
-    path.write_text(emit.consts_header())
+    path.write_text(emit.consts_header(p_deadband_bar))
     return True
 
 

@@ -174,8 +174,10 @@ def abi_header() -> str:
     )
 
 
-def consts_header() -> str:
-    """``enmpc_consts.h``: the wheel order of :mod:`ecu.firmware_abi` (the same for every law)."""
+def consts_header(p_deadband_bar: float) -> str:
+    """``enmpc_consts.h``: the wheel order of :mod:`ecu.firmware_abi` and the hydraulic unit's
+    request deadband ``p_deadband_bar`` (ecu/controller.yaml ``brakes.p_deadband_bar``), the same
+    for every law."""
     wheels = "".join(f"#define ENMPC_WHEEL_{w} ({i}u)\n" for i, w in enumerate(abi.WHEELS))
     return render(
         "enmpc_consts.h.in",
@@ -183,4 +185,5 @@ def consts_header() -> str:
         n_wheels=len(abi.WHEELS),
         wheels=wheels,
         n_front=len(abi.FRONT_WHEELS),
+        p_deadband_bar=lit(p_deadband_bar),
     )

@@ -27,9 +27,20 @@
 #include <stdint.h>
 
 #include "enmpc_abi.h"
-#include "enmpc_config.h"
 #include "enmpc_consts.h"
 #include "enmpc_law_data.h"
+
+/* Every constant of the evaluator is generated from its one Python definition (brakehil codegen):
+ * - enmpc_abi.h (ecu/firmware_abi.py): the ABI version, the flag bits, ENMPC_FALLBACK_HOLD_MAX;
+ * - enmpc_consts.h (ecu/firmware_abi.py, ecu/controller.yaml): the wheel order and
+ *   ENMPC_P_DEADBAND_BAR, the request deadband;
+ * - enmpc_law_data.h (the law artifact, ecu/explicit/packed.py): the tables' dimensions,
+ *   ENMPC_FACE_TOL_Q, the slack on a region's face test (x is inside when
+ *   sum A_i X_i + B ENMPC_FACE_B_Q <= ENMPC_FACE_TOL_Q, X the point quantised by ENMPC_XI_SCALE),
+ *   so that the C and its Python model pick the same region at shared faces, and ENMPC_U_TOL_N,
+ *   the layer 3 feasibility slack on the control (N, Law.u_feas_n in ecu/explicit/artifact.py):
+ *   u must lie within [u_lo - tol, u_hi + tol], otherwise the evaluation is infeasible and the
+ *   previous control is returned; inside the band u is saturated to [u_lo, u_hi]. */
 
 /* The law's outputs are one tyre force per wheel, in the wheel order of enmpc_consts.h. */
 #if ENMPC_N_OUTPUTS != ENMPC_N_WHEELS

@@ -8,16 +8,21 @@ import sys
 from pathlib import Path
 
 from ecu import codegen
+from ecu.config import DEFAULT_PATH as CONTROLLER_CONFIG
+from ecu.config import ControllerConfig
 from ecu.explicit import artifact
+from ecu.explicit.roads import Road
+from hil import settings
 from hil.cli import UsageError
 from hil.cli.law import add_law_option, selected_road
 
 DESCRIPTION = """\
 Write enmpc_law_data.c and enmpc_law_data.h (the law's tables) and enmpc_abi.h (the constants
 the C shares with Python) from the law artifact, and firmware_c/include/enmpc_consts.h (the wheel
-order, the same for every law), and print the worst-case operation count of one
-evaluation. With --road, the law of that road friction (ecu/explicit/roads) into its own directory
-firmware_c/generated/<road>. Then rebuild the libraries: make -C firmware_c."""
+order and the request deadband of ecu/controller.yaml, the same for every law), and print the
+worst-case operation count of one evaluation. With --road, the law of that road friction
+(ecu/explicit/roads) into its own directory firmware_c/generated/<road>. Then rebuild the
+libraries: make -C firmware_c."""
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -60,19 +65,34 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def request_deadband(road: Road) -> float:
+    """The hydraulic unit's request deadband (bar) the shared constants header holds: ecu/controller.yaml's,
+    which ``road``'s controller settings must repeat (one C header serves every road's library)."""
+    p_deadband_bar = settings.load(ControllerConfig, CONTROLLER_CONFIG).brakes.p_deadband_bar
+    theirs = settings.load(ControllerConfig, road.controller_path).brakes.p_deadband_bar
+    if theirs != p_deadband_bar:
+        raise UsageError(
+            f"{codegen.display(road.controller_path)}: brakes.p_deadband_bar is {theirs} bar, "
+            f"{codegen.display(CONTROLLER_CONFIG)} {p_deadband_bar} bar: the deadband is the hydraulic "
+            "unit's, the same for every road"
+        )
+    return p_deadband_bar
+
+
 def run(args: argparse.Namespace) -> int:
     """Generate (or check) the files; print the summary with the worst-case operation count."""
     if args.tree_rows < 0:
         raise UsageError(f"--tree-rows must be >= 0, got {args.tree_rows}")
     road, law_path = selected_road(args)
     out = args.out if args.out is not None else road.generated_dir
+    p_deadband_bar = request_deadband(road)
     try:
         gen = codegen.generate_file(law_path, search=args.search, tree_rows=args.tree_rows)
     except artifact.LawError as exc:
         raise UsageError(str(exc)) from None
     if args.check:
         stale = gen.stale(out)
-        if codegen.consts_stale(codegen.CONSTS_HEADER):
+        if codegen.consts_stale(p_deadband_bar, codegen.CONSTS_HEADER):
             stale.append(codegen.display(codegen.CONSTS_HEADER))
         if stale:
             print(
@@ -83,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
             return 1
     else:
         gen.write(out)
-        codegen.write_consts(codegen.CONSTS_HEADER)
+        codegen.write_consts(p_deadband_bar, codegen.CONSTS_HEADER)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(gen.to_json(), indent=2, sort_keys=True) + "\n")

@@ -45,21 +45,23 @@ def test_the_abi_header_is_the_python_definition():
     assert bits == [1 << k for k in range(len(bits))]  # distinct single bits, in bit order
     assert FLAG_NAMES == {name: bit for name, bit, _ in abi.FLAGS}
     # the hand-written headers define none of them any more
-    for header in ("enmpc.h", "enmpc_config.h"):
-        hand = (REPO / "firmware_c" / "include" / header).read_text()
-        assert not re.search(r"#define ENMPC_(FLAG_|ABI_VERSION|FALLBACK_HOLD_MAX)", hand), header
+    hand = (REPO / "firmware_c" / "include" / "enmpc.h").read_text()
+    assert not re.search(r"#define ENMPC_(FLAG_|ABI_VERSION|FALLBACK_HOLD_MAX)", hand)
 
 
-def test_the_committed_constants_header_is_what_the_python_definition_generates():
+def test_the_committed_constants_header_is_what_the_python_definition_generates(controller_cfg):
     """firmware_c/include/enmpc_consts.h is emit.consts_header(): the wheel order of
-    ecu/firmware_abi.py (dbc/contract.py), whatever the law; a drift fails here."""
+    ecu/firmware_abi.py (dbc/contract.py) and the request deadband of ecu/controller.yaml,
+    whatever the law; a drift fails here."""
+    deadband = controller_cfg.brakes.p_deadband_bar
     committed = codegen.CONSTS_HEADER.read_text()
-    assert committed == emit.consts_header(), "enmpc_consts.h out of date: run brakehil codegen"
-    assert not codegen.consts_stale()
-    defined = dict(re.findall(r"#define (ENMPC_\w+) +\((\w+)\)", committed))
+    assert committed == emit.consts_header(deadband), "enmpc_consts.h out of date: run brakehil codegen"
+    assert not codegen.consts_stale(deadband)
+    defined = dict(re.findall(r"#define (ENMPC_\w+) +\(([\w.]+)\)", committed))
     expected = {f"ENMPC_WHEEL_{w}": f"{i}u" for i, w in enumerate(WHEELS)}
     expected["ENMPC_N_WHEELS"] = f"{len(WHEELS)}u"
     expected["ENMPC_N_FRONT_WHEELS"] = f"{len(abi.FRONT_WHEELS)}u"
+    expected["ENMPC_P_DEADBAND_BAR"] = emit.lit(deadband)
     assert defined == expected
     assert WHEELS[: len(abi.FRONT_WHEELS)] == abi.FRONT_WHEELS  # the front axle's wheels first
     assert abi.NU == len(WHEELS) and artifact.OUTPUTS == tuple(f"fx_{w.lower()}_n" for w in WHEELS)
@@ -68,18 +70,20 @@ def test_the_committed_constants_header_is_what_the_python_definition_generates(
     header = codegen.generate_file(GOLDEN_LAW).header
     assert f"#define ENMPC_N_PARAMS ({abi.NP}u)" in header
     assert f"#define ENMPC_N_OUTPUTS ({abi.NU}u)" in header
-    for name in ("enmpc.h", "enmpc_config.h"):
-        hand = (REPO / "firmware_c" / "include" / name).read_text()
-        assert not re.search(r"#define ENMPC_(N_WHEELS|WHEEL_|N_FRONT_WHEELS|N_PARAMS|N_OUTPUTS)", hand), name
+    include = REPO / "firmware_c" / "include"
+    hand = (include / "enmpc.h").read_text()
+    assert not re.search(r"#define ENMPC_(N_WHEELS|WHEEL_|N_FRONT|N_PARAMS|N_OUTPUTS|P_DEADBAND)", hand)
+    assert sorted(p.name for p in include.glob("*.h")) == ["enmpc.h", "enmpc_consts.h"]
 
 
-def test_a_stale_constants_header_is_found_and_rewritten(tmp_path, monkeypatch, capsys):
+def test_a_stale_constants_header_is_found_and_rewritten(tmp_path, monkeypatch, capsys, controller_cfg):
+    deadband = controller_cfg.brakes.p_deadband_bar
     consts = tmp_path / "enmpc_consts.h"
-    consts.write_text(emit.consts_header().replace("ENMPC_WHEEL_FL (0u)", "ENMPC_WHEEL_FL (1u)"))
+    consts.write_text(emit.consts_header(deadband).replace("ENMPC_WHEEL_FL (0u)", "ENMPC_WHEEL_FL (1u)"))
     monkeypatch.setattr(codegen, "CONSTS_HEADER", consts)
     out = tmp_path / "gen"
     assert brakehil(["codegen", "--law", str(GOLDEN_LAW), "--out", str(out)]) == 0
-    assert consts.read_text() == emit.consts_header()
+    assert consts.read_text() == emit.consts_header(deadband)
     assert brakehil(["codegen", "--law", str(GOLDEN_LAW), "--out", str(out), "--check"]) == 0
     consts.write_text("/* stale */\n")
     assert brakehil(["codegen", "--law", str(GOLDEN_LAW), "--out", str(out), "--check"]) == 1
@@ -259,3 +263,24 @@ def test_there_is_one_entry_point():
         [sys.executable, "-m", "ecu.codegen", "--help"], capture_output=True, text=True, cwd=REPO
     )
     assert proc.returncode != 0 and "cannot be directly executed" in proc.stderr
+
+
+def test_a_road_with_its_own_request_deadband_is_refused(tmp_path):
+    """One constants header serves every road's library: a road whose controller settings give
+    another deadband than ecu/controller.yaml is an error naming the file and the key."""
+    import dataclasses
+
+    import yaml
+
+    from ecu.explicit import roads
+    from hil.cli import UsageError
+    from hil.cli.codegen import request_deadband
+
+    road = roads.by_name("mu0.5")
+    data = yaml.safe_load(road.controller_path.read_text())
+    data["brakes"]["p_deadband_bar"] = 0.2
+    path = tmp_path / "controller.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert request_deadband(road) == 0.1
+    with pytest.raises(UsageError, match=r"controller.yaml: brakes.p_deadband_bar is 0.2 bar"):
+        request_deadband(dataclasses.replace(road, controller_path=path))

@@ -4,12 +4,11 @@ ecu.brakes, the passive and fallback paths, and the FirmwareController block."""
 from __future__ import annotations
 
 import math
-import re
 import time
 
 import numpy as np
 import pytest
-from fwlaws import FIRMWARE_DIR, random_points
+from fwlaws import random_points
 
 from ecu import brakes, references
 from ecu import firmware as fwmod
@@ -54,12 +53,6 @@ def test_references_of_bad_speed_are_nan(rand_law_lib):
     for v in (0.0, -3.0, math.nan, math.inf):
         r = fw.references(0.1, 0.0, v, 0.5)
         assert math.isnan(r.yaw_rate_ref_radps) and math.isnan(r.e_radps)
-
-
-def test_deadband_matches_the_controller_config(controller_cfg):
-    text = (FIRMWARE_DIR / "include/enmpc_config.h").read_text()
-    value = float(re.search(r"#define ENMPC_P_DEADBAND_BAR \(([^)]+)\)", text).group(1))
-    assert value == controller_cfg.brakes.p_deadband_bar
 
 
 def _run(fw: Firmware, rows: np.ndarray) -> list[tuple[OutputT, StateT]]:
