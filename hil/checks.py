@@ -413,19 +413,12 @@ def _parse_candump_line(line: str, path: Path, no: int) -> can.Message:
     )
 
 
-def split_runs(
-    frames: Iterable[can.Message], codec: Codec
-) -> list[tuple[int | None, str | None, list[can.Message]]]:
-    """Cut at HIL_Run markers: (run index, mode, frames of the run); no markers -> one run."""
-    return list(iter_runs(frames, codec))
-
-
 def iter_runs(
     frames: Iterable[can.Message], codec: Codec
 ) -> Iterator[tuple[int | None, str | None, list[can.Message]]]:
-    """:func:`split_runs` one run at a time: a run is yielded at its STOP marker (or the next
-    START), so only the run being read is in memory. Frames outside runs are dropped; a log
-    without any marker is one run."""
+    """Cut at HIL_Run markers: (run index, mode, frames of the run), one run at a time: a run is
+    yielded at its STOP marker (or the next START), so only the run being read is in memory.
+    Frames outside runs are dropped; a log without any marker is one run."""
     run_id = codec.message("HIL_Run").frame_id
     current: list[can.Message] | None = None
     head: tuple[int | None, str | None] = (None, None)
