@@ -44,7 +44,8 @@ whatever the units of the parameter (the speed axis is a hundred times wider tha
   the compact form), or, with ``search="tree"`` (the default), partitions whose sequential
   search would evaluate more than ``tree_rows`` half-planes get a binary search tree over their
   stored faces (Tondel, Johansen and Bemporad 2003), split until every leaf's tests plus its
-  candidates' rows are within ``tree_rows``; a leaf lists its candidate regions in stored order,
+  candidates' rows are within ``tree_rows`` (or no face divides it, or it is ``TREE_DEPTH_LIMIT``
+  deep); a leaf lists its candidate regions in stored order,
   as steps from one to the next (the first from region 0), so that a byte holds each while no
   step exceeds 255 (a larger step widens the table to 16 bits).
   Splitting further costs memory fast: the faces of an mp-QP partition cut through most of its
@@ -86,19 +87,28 @@ SEARCH_MODES = ("sequential", "tree")
 DEFAULT_SEARCH = "tree"
 # With search="tree": the layer 2 work aimed at, in evaluated half-planes (tree tests included). A
 # partition whose sequential search has more rows gets a tree, split until every leaf's tests
-# plus its candidates' rows are within it (or no face divides a leaf any further).
+# plus its candidates' rows are within it (or no face divides a leaf any further, or it is
+# TREE_DEPTH_LIMIT deep).
 TREE_ROWS = 175
 # A split is chosen to minimise the larger side's rows plus this share of both sides' rows: the
 # regions a face cuts are listed on both sides, so a weight above 0 (a purely balanced split)
 # prefers faces that cut few regions and lists fewer leaf candidates.
 TREE_SHARE_WEIGHT = 0.5
-TREE_DEPTH_LIMIT = 24  # a search tree is never deeper (a fixed loop bound in the C)
+# A search tree is never deeper. Its tests count in a leaf's rows, so the row budget, not this,
+# ends the splitting; the split score's preference for faces that cut few regions peels a few
+# regions off at a time and makes deep, unbalanced trees in partitions of a few hundred regions,
+# which a limit near log2 of their rows would leave over the budget. The C's loop bound is the
+# depth the tables reach (ENMPC_SEARCH_DEPTH_MAX), not this.
+TREE_DEPTH_LIMIT = 64
 # A region goes to each side of a search-tree plane it extends beyond by more than this (units
 # of 1/Q, above the numerical error of its vertices).
 TREE_MARGIN = 1e-3
 # Flash the tables of one road's law may take (a brake-ECU-class MCU has 2-8 MB; all roads' laws
 # together at most 4 MiB): the budget the synthesis tolerances are chosen for.
 TABLE_BUDGET_BYTES = 1 << 20
+# The worst case of one evaluation a law's tables may have: k-d tree nodes (from the entry grid's
+# cell) plus half-planes (OperationCount.depth_max + rows_worst).
+WORST_CASE_BUDGET = 250
 GRID_CELLS = 1024  # layer 1 entry grid: at most this many cells (one byte each below 256 nodes)
 GRID_PAD = float(np.finfo(np.float64).max)  # pads an axis's grid lines: no finite x is beyond it
 
@@ -744,15 +754,16 @@ class _TreeTable:
         """Add one partition's tree: (root node, worst-case rows, most candidates), or None (and
         nothing added) when it would not beat the sequential search.
 
-        A leaf is split while its tests plus its candidates' rows exceed ``budget`` (0: until no
-        face divides it). A node tests a stored face without slack (``sum A_i xi_i <= 4 B`` goes to
-        ``lo``); a region goes to each side it extends into by more than ``TREE_MARGIN``, judged by
-        the vertices of the region as stored (rounded, merged faces; a region whose vertices cannot
-        be computed goes to both). A point inside a stored region reaches a leaf that lists it, or
-        one whose region across the tested face holds it (it is then within ``TREE_MARGIN`` of that
-        face); only a point in a sliver that rounding opened between stored regions (where faces
-        that met in one edge no longer do, a few 1e-4 of a half-width wide) can reach a leaf
-        without a region that holds it, and gets no output (the previous control).
+        A leaf is split while its tests plus its candidates' rows exceed ``budget`` (0: until no face
+        divides it) and it is less than ``TREE_DEPTH_LIMIT`` deep. A node tests a stored face without
+        slack (``sum A_i xi_i <= 4 B`` goes to ``lo``); a region goes to each side it extends into by
+        more than ``TREE_MARGIN``, judged by the vertices of the region as stored (rounded, merged
+        faces; a region whose vertices cannot be computed goes to both). A point inside a stored
+        region reaches a leaf that lists it, or one whose region across the tested face holds it (it
+        is then within ``TREE_MARGIN`` of that face); only a point in a sliver that rounding opened
+        between stored regions (where faces that met in one edge no longer do, a few 1e-4 of a
+        half-width wide) can reach a leaf without a region that holds it, and gets no output (the
+        previous control).
         """
         n = len(region_rows)
         nrows = np.array([len(r) for r in region_rows], dtype=np.int64)

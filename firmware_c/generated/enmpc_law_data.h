@@ -4,12 +4,12 @@
  * Law artifact config_hash: e6a12372c90f0d9d
  *   entry grid 240 cells (5 x 4 x 3 x 4), k-d nodes 1540, partitions 803, regions 11584, faces 26778 distinct
  *   (54474 row references), affine laws 10249 distinct (19266 distinct output rows)
- *   layer 2: search tree in 72 partitions (1013 nodes, 1085 leaves), sequential in 731
+ *   layer 2: search tree in 72 partitions (1020 nodes, 1092 leaves), sequential in 731
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 10 (after the entry grid)
- *   half-planes evaluated  <= 221 (<= 69 per region, <= 260 regions)
- *   arithmetic ops         <= 2893
- * Table bytes as stored (16-bit faces and laws): 763874
+ *   half-planes evaluated  <= 175 (<= 69 per region, <= 260 regions)
+ *   arithmetic ops         <= 2387
+ * Table bytes as stored (16-bit faces and laws): 764030
  */
 #ifndef ENMPC_LAW_DATA_H
 #define ENMPC_LAW_DATA_H
@@ -32,10 +32,10 @@
 #define ENMPC_N_LAWS (10249u)
 #define ENMPC_N_UROWS (19266u)
 #define ENMPC_DEPTH_MAX (10u)
-#define ENMPC_ROWS_WORST (221u)
+#define ENMPC_ROWS_WORST (175u)
 #define ENMPC_ROWS_PER_REGION_MAX (69u)
 #define ENMPC_REGIONS_PER_PARTITION_MAX (260u)
-#define ENMPC_FLOPS_WORST (2893u)
+#define ENMPC_FLOPS_WORST (2387u)
 #define ENMPC_SYM_AXIS (0)
 #define ENMPC_SYM_NEGATE_MASK (0x0Bu)
 #define ENMPC_U_TOL_N (719.9999999999999)
@@ -47,10 +47,10 @@
 #define ENMPC_UROW_INDEX_MASK (32767u)
 #define ENMPC_UROW_EXP_MIN (-1)
 #define ENMPC_N_UROW_EXPS (2u)
-#define ENMPC_N_TREE_NODES (1013u)
-#define ENMPC_N_LEAVES (1085u)
-#define ENMPC_N_LEAF_CANDS (17560u)
-#define ENMPC_SEARCH_DEPTH_MAX (24u)
+#define ENMPC_N_TREE_NODES (1020u)
+#define ENMPC_N_LEAVES (1092u)
+#define ENMPC_N_LEAF_CANDS (17660u)
+#define ENMPC_SEARCH_DEPTH_MAX (26u)
 #define ENMPC_LEAF_CANDS_MAX (37u)
 
 /* Controller constants (from the artifact's "controller" block, SI). */

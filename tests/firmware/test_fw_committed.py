@@ -77,8 +77,8 @@ def test_the_law_is_within_the_size_target_and_the_row_budget(gen):
     budget = packed.TABLE_BUDGET_BYTES
     assert gen.stats.table_bytes <= budget, f"{gen.stats.table_bytes} table bytes (target {budget})"
     # worst case: k-d nodes plus half-planes (a leaf of candidates no face divides further can
-    # exceed the tree budget TREE_ROWS), at most 250
-    assert gen.ops.depth_max + gen.ops.rows_worst <= 250, gen.ops
+    # exceed the tree budget TREE_ROWS), at most WORST_CASE_BUDGET
+    assert gen.ops.depth_max + gen.ops.rows_worst <= packed.WORST_CASE_BUDGET, gen.ops
 
 
 def test_packed_tables_reproduce_the_committed_law(law):

@@ -19,7 +19,7 @@ from test_fw_eval import compare
 
 from ecu import codegen
 from ecu.config import DEFAULT_PATH, ControllerConfig
-from ecu.explicit import artifact, local, roads, validation
+from ecu.explicit import artifact, local, packed, roads, validation
 from ecu.explicit.synth import controller_constants
 from ecu.firmware import Firmware, FirmwareController
 from ecu.friction import FrictionScheduled, config_for_friction
@@ -164,6 +164,16 @@ def test_every_road_and_all_roads_together_are_within_the_table_budget(monkeypat
     for r in info["roads"]:
         assert r["table_bytes"] <= roads.ROAD_BUDGET_BYTES, r
     assert info["total_table_bytes"] <= roads.TOTAL_BUDGET_BYTES and info["within_budget"]
+
+
+@pytest.mark.parametrize("each_road", roads.synthesised(), ids=[r.name for r in roads.synthesised()])
+def test_every_committed_law_is_within_the_worst_case_budget(each_road):
+    """The worst case of one evaluation of each committed law's tables (the dry law's and every
+    road's), k-d nodes plus half-planes as brakehil law roads reports it: a road law's few large
+    partitions need search trees deeper than their row count's logarithm to meet the row budget."""
+    pk = packed.pack(artifact.load(each_road.law_path))
+    worst = pk.ops.depth_max + pk.ops.rows_worst
+    assert worst <= packed.WORST_CASE_BUDGET, f"{each_road.name}: {pk.ops}, tree depth {pk.search_depth}"
 
 
 def test_road_c_equals_python(road_law, road_fw):

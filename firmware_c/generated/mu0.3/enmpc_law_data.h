@@ -4,12 +4,12 @@
  * Law artifact config_hash: 2ef90bc39c8d0c58
  *   entry grid 252 cells (4 x 7 x 3 x 3), k-d nodes 32, partitions 32, regions 1964, faces 6479 distinct
  *   (12467 row references), affine laws 1779 distinct (3386 distinct output rows)
- *   layer 2: search tree in 13 partitions (2021 nodes, 2034 leaves), sequential in 19
+ *   layer 2: search tree in 13 partitions (2409 nodes, 2422 leaves), sequential in 19
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 1 (after the entry grid)
- *   half-planes evaluated  <= 442 (<= 34 per region, <= 329 regions)
- *   arithmetic ops         <= 5323
- * Table bytes as stored (16-bit faces and laws): 218216
+ *   half-planes evaluated  <= 175 (<= 34 per region, <= 329 regions)
+ *   arithmetic ops         <= 2386
+ * Table bytes as stored (16-bit faces and laws): 229108
  */
 #ifndef ENMPC_LAW_DATA_H
 #define ENMPC_LAW_DATA_H
@@ -32,10 +32,10 @@
 #define ENMPC_N_LAWS (1779u)
 #define ENMPC_N_UROWS (3386u)
 #define ENMPC_DEPTH_MAX (1u)
-#define ENMPC_ROWS_WORST (442u)
+#define ENMPC_ROWS_WORST (175u)
 #define ENMPC_ROWS_PER_REGION_MAX (34u)
 #define ENMPC_REGIONS_PER_PARTITION_MAX (329u)
-#define ENMPC_FLOPS_WORST (5323u)
+#define ENMPC_FLOPS_WORST (2386u)
 #define ENMPC_SYM_AXIS (0)
 #define ENMPC_SYM_NEGATE_MASK (0x0Bu)
 #define ENMPC_U_TOL_N (719.9999999999999)
@@ -47,11 +47,11 @@
 #define ENMPC_UROW_INDEX_MASK (4095u)
 #define ENMPC_UROW_EXP_MIN (-14)
 #define ENMPC_N_UROW_EXPS (16u)
-#define ENMPC_N_TREE_NODES (2021u)
-#define ENMPC_N_LEAVES (2034u)
-#define ENMPC_N_LEAF_CANDS (28242u)
-#define ENMPC_SEARCH_DEPTH_MAX (24u)
-#define ENMPC_LEAF_CANDS_MAX (50u)
+#define ENMPC_N_TREE_NODES (2409u)
+#define ENMPC_N_LEAVES (2422u)
+#define ENMPC_N_LEAF_CANDS (32136u)
+#define ENMPC_SEARCH_DEPTH_MAX (50u)
+#define ENMPC_LEAF_CANDS_MAX (35u)
 
 /* Controller constants (from the artifact's "controller" block, SI). */
 #define ENMPC_CTRL_M_KG (1962.0)

@@ -4,12 +4,12 @@
  * Law artifact config_hash: 4adde51894a6ab0b
  *   entry grid 600 cells (5 x 8 x 3 x 5), k-d nodes 61, partitions 61, regions 2758, faces 8796 distinct
  *   (16782 row references), affine laws 2518 distinct (4845 distinct output rows)
- *   layer 2: search tree in 22 partitions (2229 nodes, 2251 leaves), sequential in 39
+ *   layer 2: search tree in 22 partitions (2416 nodes, 2438 leaves), sequential in 39
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 1 (after the entry grid)
- *   half-planes evaluated  <= 393 (<= 32 per region, <= 244 regions)
- *   arithmetic ops         <= 4788
- * Table bytes as stored (16-bit faces and laws): 251793
+ *   half-planes evaluated  <= 175 (<= 32 per region, <= 244 regions)
+ *   arithmetic ops         <= 2390
+ * Table bytes as stored (16-bit faces and laws): 255379
  */
 #ifndef ENMPC_LAW_DATA_H
 #define ENMPC_LAW_DATA_H
@@ -32,10 +32,10 @@
 #define ENMPC_N_LAWS (2518u)
 #define ENMPC_N_UROWS (4845u)
 #define ENMPC_DEPTH_MAX (1u)
-#define ENMPC_ROWS_WORST (393u)
+#define ENMPC_ROWS_WORST (175u)
 #define ENMPC_ROWS_PER_REGION_MAX (32u)
 #define ENMPC_REGIONS_PER_PARTITION_MAX (244u)
-#define ENMPC_FLOPS_WORST (4788u)
+#define ENMPC_FLOPS_WORST (2390u)
 #define ENMPC_SYM_AXIS (0)
 #define ENMPC_SYM_NEGATE_MASK (0x0Bu)
 #define ENMPC_U_TOL_N (719.9999999999999)
@@ -47,11 +47,11 @@
 #define ENMPC_UROW_INDEX_MASK (8191u)
 #define ENMPC_UROW_EXP_MIN (-6)
 #define ENMPC_N_UROW_EXPS (8u)
-#define ENMPC_N_TREE_NODES (2229u)
-#define ENMPC_N_LEAVES (2251u)
-#define ENMPC_N_LEAF_CANDS (32341u)
-#define ENMPC_SEARCH_DEPTH_MAX (24u)
-#define ENMPC_LEAF_CANDS_MAX (38u)
+#define ENMPC_N_TREE_NODES (2416u)
+#define ENMPC_N_LEAVES (2438u)
+#define ENMPC_N_LEAF_CANDS (34431u)
+#define ENMPC_SEARCH_DEPTH_MAX (43u)
+#define ENMPC_LEAF_CANDS_MAX (35u)
 
 /* Controller constants (from the artifact's "controller" block, SI). */
 #define ENMPC_CTRL_M_KG (1962.0)

@@ -4,12 +4,12 @@
  * Law artifact config_hash: edc8ee7dab326677
  *   entry grid 864 cells (6 x 9 x 4 x 4), k-d nodes 212, partitions 161, regions 4083, faces 9995 distinct
  *   (20735 row references), affine laws 3615 distinct (6335 distinct output rows)
- *   layer 2: search tree in 40 partitions (1004 nodes, 1044 leaves), sequential in 121
+ *   layer 2: search tree in 40 partitions (1302 nodes, 1342 leaves), sequential in 121
  * Worst-case operation count of one evaluation:
  *   tree nodes visited     <= 6 (after the entry grid)
- *   half-planes evaluated  <= 368 (<= 33 per region, <= 249 regions)
- *   arithmetic ops         <= 4522
- * Table bytes as stored (16-bit faces and laws): 281195
+ *   half-planes evaluated  <= 175 (<= 33 per region, <= 249 regions)
+ *   arithmetic ops         <= 2399
+ * Table bytes as stored (16-bit faces and laws): 287721
  */
 #ifndef ENMPC_LAW_DATA_H
 #define ENMPC_LAW_DATA_H
@@ -32,10 +32,10 @@
 #define ENMPC_N_LAWS (3615u)
 #define ENMPC_N_UROWS (6335u)
 #define ENMPC_DEPTH_MAX (6u)
-#define ENMPC_ROWS_WORST (368u)
+#define ENMPC_ROWS_WORST (175u)
 #define ENMPC_ROWS_PER_REGION_MAX (33u)
 #define ENMPC_REGIONS_PER_PARTITION_MAX (249u)
-#define ENMPC_FLOPS_WORST (4522u)
+#define ENMPC_FLOPS_WORST (2399u)
 #define ENMPC_SYM_AXIS (0)
 #define ENMPC_SYM_NEGATE_MASK (0x0Bu)
 #define ENMPC_U_TOL_N (719.9999999999999)
@@ -47,11 +47,11 @@
 #define ENMPC_UROW_INDEX_MASK (8191u)
 #define ENMPC_UROW_EXP_MIN (-6)
 #define ENMPC_N_UROW_EXPS (8u)
-#define ENMPC_N_TREE_NODES (1004u)
-#define ENMPC_N_LEAVES (1044u)
-#define ENMPC_N_LEAF_CANDS (17117u)
-#define ENMPC_SEARCH_DEPTH_MAX (24u)
-#define ENMPC_LEAF_CANDS_MAX (44u)
+#define ENMPC_N_TREE_NODES (1302u)
+#define ENMPC_N_LEAVES (1342u)
+#define ENMPC_N_LEAF_CANDS (21259u)
+#define ENMPC_SEARCH_DEPTH_MAX (40u)
+#define ENMPC_LEAF_CANDS_MAX (35u)
 
 /* Controller constants (from the artifact's "controller" block, SI). */
 #define ENMPC_CTRL_M_KG (1962.0)
