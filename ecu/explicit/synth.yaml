@@ -47,7 +47,7 @@ tolerances:
   # validate on the C tables, 10^4 points of the box, seed 1:
   #   0.8/0.4/0.4: 5,515 regions, 411 kB, worst case 8 + 217; solution error p99 0.23
   #     (max 0.42), cost error p99 0.28, 12 missed interventions, 10 nuisance points (8.6 bar);
-  #   0.8/0.2/0.2 (these): 11,584 regions, 764 kB, worst case 10 + 221; solution error p99
+  #   0.8/0.2/0.2 (these): 11,584 regions, 764 kB, worst case 10 + 175; solution error p99
   #     0.098 (max 0.26), cost error p99 0.12, no missed intervention, 11 nuisance points
   #     (4.5 bar); the nominal set is answered by layer 0 (0 bar) in both. R13-H in-process
   #     (A = 24.6 deg, both directions) vs implicit: every run passes, |dJ| <= 0.0007 pp;
