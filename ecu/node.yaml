@@ -20,8 +20,15 @@ estimator:
   lr_m: 1.57
   mass_kg: 1962.0
   steering_ratio: 16.0
-  cornering_stiffness_front_npr: 180000.0   # per axle: about 2 x 90 kN/rad at the static front load
-  cornering_stiffness_rear_npr: 150000.0    # per axle at the static rear load
+  # Per axle, from the vehicle's design data: the tyres' cornering stiffness at the static axle
+  # loads (2 x K_y: 275 and 189 kN/rad), the front axle's in series with its compliance steer
+  # (2.5e-6 rad/N: 163 kN/rad seen from the steering wheel). Understeer gradient 0.0275 rad/g, the
+  # car's measured 0.025-0.027 (ecu/controller.yaml references). With 180/150 kN/rad (0.010 rad/g)
+  # the linear model asked ~35 % more ay than the car gives at 80 km/h, beyond limit_ratio: the car
+  # was taken to be at its limit in ordinary cornering and the sideslip estimate drifted (-0.45 deg/s
+  # in a steady 0.5 g circle, until the NMPC saw alpha_R > 4.5 deg and braked the outer wheels).
+  cornering_stiffness_front_npr: 163000.0
+  cornering_stiffness_rear_npr: 189000.0
   mu: 1.0
   blend_tau_linear_s: 0.05      # linear range: follow the single-track model closely
   blend_tau_limit_s: 10.0       # near the limit: trust the kinematic integration (vy' = ay - r vx; the

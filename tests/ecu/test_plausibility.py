@@ -53,8 +53,9 @@ def test_no_false_alarm_over_the_swd_series(controller, series, direction):
         m = kit.margins(ticks)
         assert kit.alarms(ticks) == 0, (controller, direction, a, m)
         # margins, not just "no alarm": with the sensor errors on the nearest valid reference stays
-        # within 0.72 of the band (a 5 deg/s offset is at 1.1), frozen runs a third of K
-        assert m["model_band_ratio"] < 0.8, (a, m)
+        # within 0.87 of the band (implicit, 3.5A, the tick the car comes out of the manoeuvre; the
+        # alarm needs 3 ticks beyond 1, a 5 deg/s offset is at 1.1), frozen runs a third of K
+        assert m["model_band_ratio"] < 0.9, (a, m)
         assert m["rate_ratio"] < 0.8 and m["steering_band_ratio"] < 0.8, (a, m)
         assert m["longest_frozen_yaw_rate_dps"] * 3 <= CFG.frozen_yaw_rate_frames, (a, m)
         assert m["longest_frozen_ay_mps2"] * 2 <= CFG.frozen_ay_frames, (a, m)
