@@ -15,9 +15,8 @@ The files written:
 Beside them, one file for the evaluator whatever the law, written by :func:`write_consts`:
 ``firmware_c/include/enmpc_consts.h``, the wheel order (:mod:`ecu.firmware_abi`) and the hydraulic
 unit's request deadband (ecu/controller.yaml ``brakes.p_deadband_bar``, passed in: every road
-shares it); it lives with
-the hand-written headers so that every build (each road's tables, a test's temporary ones)
-compiles against the same one.
+shares it); it lives with the hand-written header so that every build (each road's tables, a
+test's temporary ones) compiles against the same one.
 
 They hold no dates and no absolute paths, so they are committed and a test checks that they are
 up to date. The artifact is validated by :mod:`ecu.explicit.artifact` (the only validator of the

@@ -11,7 +11,8 @@ an onset outside the case's run, a quick case that is not in the catalogue.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -81,12 +82,23 @@ class Catalogue:
     """The cases as the campaign runs them, in the file's order (frame faults first)."""
 
     cases: tuple[Fault, ...]
-    sensor_cases: tuple[Fault, ...]  # the tail of ``cases``
     quick: tuple[str, ...]
     run_s: dict[str, float]  # run span of every case, by name
 
-    def by_name(self, name: str) -> Fault:
-        return next(c for c in self.cases if c.name == name)
+    @property
+    def sensor_cases(self) -> tuple[Fault, ...]:
+        """The faults in the plant's sensor model (the tail of ``cases``)."""
+        return tuple(c for c in self.cases if c.kind in SENSOR_KINDS)
+
+
+@contextmanager
+def _named(path: Path, key: str) -> Iterator[None]:
+    """A ValueError of a case's own checks (hil.faults.injector.Fault, plant.sensors.SensorFault)
+    as a ConfigError at the case's key."""
+    try:
+        yield
+    except ValueError as exc:
+        raise ConfigError(path, key, str(exc)) from None
 
 
 def load(
@@ -101,19 +113,15 @@ def load(
     cases: list[Fault] = []
     run_s: dict[str, float] = {}
 
-    def add(key: str, name: str, make: Callable[[], Fault], case_run_s: float) -> None:
-        if any(c.name == name for c in cases):
-            raise ConfigError(path, f"{key}.name", f"{name!r} is listed twice")
-        try:
-            fault = make()
-        except ValueError as exc:
-            raise ConfigError(path, key, str(exc)) from None
+    def add(key: str, fault: Fault, case_run_s: float) -> None:
+        if fault.name in run_s:
+            raise ConfigError(path, f"{key}.name", f"{fault.name!r} is listed twice")
         if not fault.start_s < case_run_s:
             raise ConfigError(
                 path, key, f"onset {fault.start_s} s is not within the case's run of {case_run_s} s"
             )
         cases.append(fault)
-        run_s[name] = case_run_s
+        run_s[fault.name] = case_run_s
 
     for i, fc in enumerate(data.frame_faults):
         key = f"frame_faults[{i}]"
@@ -126,15 +134,13 @@ def load(
         reaction = fc.reaction
         if not sideslip_required and fc.reaction_if_sideslip_estimated is not None:
             reaction = fc.reaction_if_sideslip_estimated
-        onset = campaign.onset_s if fc.onset_s is None else fc.onset_s
-
-        def frame(fc: FrameCase = fc, reaction: str = reaction, onset: float = onset) -> Fault:
-            return Fault(
+        with _named(path, key):
+            fault = Fault(
                 fc.name,
                 fc.kind,
                 fc.mode,
                 reaction,
-                onset,
+                campaign.onset_s if fc.onset_s is None else fc.onset_s,
                 fc.window_s,
                 message=fc.message,
                 share=fc.share,
@@ -145,25 +151,20 @@ def load(
                 load=fc.load,
                 seed=fc.seed,
             )
+        add(key, fault, campaign.run_s if fc.run_s is None else fc.run_s)
 
-        add(key, fc.name, frame, campaign.run_s if fc.run_s is None else fc.run_s)
-
-    first_sensor = len(cases)
     for i, sc in enumerate(data.sensor_faults):
+        key = f"sensor_faults[{i}]"
         onset = campaign.onset_s if sc.onset_s is None else sc.onset_s
         settle = campaign.settle_s if sc.settle_s is None else sc.settle_s
-
-        def sensor(sc: SensorCase = sc, onset: float = onset) -> Fault:
-            fault = SensorFault(
+        with _named(path, key):
+            sensor = SensorFault(
                 sc.kind, sc.signal, onset, sc.window_s, sc.value, wheel=sc.wheel, seed=sc.seed
             )
-            return Fault(sc.name, "sensor", "lockstep", "degraded", onset, sc.window_s, sensor=fault)
+            fault = Fault(sc.name, "sensor", "lockstep", "degraded", onset, sc.window_s, sensor=sensor)
+        add(key, fault, max(campaign.run_s, round(onset + sc.window_s + settle, 6)))
 
-        span = max(campaign.run_s, round(onset + sc.window_s + settle, 6))
-        add(f"sensor_faults[{i}]", sc.name, sensor, span)
-
-    names = {c.name for c in cases}
     for i, name in enumerate(data.quick):
-        if name not in names:
+        if name not in run_s:
             raise ConfigError(path, f"quick[{i}]", f"{name!r} is not a case of the catalogue")
-    return Catalogue(tuple(cases), tuple(cases[first_sensor:]), data.quick, run_s)
+    return Catalogue(tuple(cases), data.quick, run_s)
