@@ -57,6 +57,7 @@ from hil.scenarios import (
     run_scenario,
 )
 from hil.settings import ConfigError
+from hil.targets import SwdTargets, swd_table
 
 DEFAULT_MU = (1.0, 0.7, 0.5, 0.3)
 DEFAULT_CONTROLLERS = ("passive", "implicit", "explicit")
@@ -140,6 +141,8 @@ class Matrix:
     controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
     amplitudes: tuple[str, ...] = ()
     speed_kph: tuple[float, ...] = ()
+    # the sine-with-dwell targets the campaign judges its ESC runs against (hil/targets.py)
+    swd_targets: SwdTargets | None = None
 
 
 def load_matrix(path: Path) -> Matrix:
@@ -365,9 +368,11 @@ def run_campaign(
     stream: TextIO | None = None,
     report: bool = True,
     bus: BusOption | None = None,
+    swd_targets: SwdTargets | None = None,
 ) -> CampaignResult:
     """Run what is not finished yet (in-process, or over ``bus``: :class:`hil.scenarios.DrivenBusLoop`),
-    judge, write ``summary.json`` (and the report)."""
+    judge (with ``swd_targets``: the sine-with-dwell table, :mod:`hil.targets`), write
+    ``summary.json`` (and the report)."""
     stream = stream or sys.stdout
     started = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -402,6 +407,15 @@ def run_campaign(
     ordered = [entries[r.spec.run_id] for r in runs]
     result = CampaignResult(ordered, len(todo), skipped, time.perf_counter() - started, cpu, name, bus=bus)
     result.summary = summary(result, runs)
+    if swd_targets is not None:
+        kinds = {r.manoeuvre.name: r.manoeuvre.header.kind for r in runs}
+        rows = swd_table(ordered, kinds, swd_targets)
+        result.summary["swd_targets"] = {
+            "targets": asdict(swd_targets),
+            "rows": rows,
+            # judged only where an ESC ran: a table of passive rows meets nothing
+            "met": any(r["met"] is not None for r in rows) and all(r["met"] is not False for r in rows),
+        }
     (out_dir / "summary.json").write_text(json.dumps(json_safe(result.summary), indent=2) + "\n")
     if report:
         from hil.campaign_report import write_report

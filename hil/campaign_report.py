@@ -25,6 +25,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from hil.scenarios import ScenarioResult
+from hil.targets import HEADERS, row_cells
 
 
 def run_figure(result: ScenarioResult) -> bytes:
@@ -180,6 +181,21 @@ def _difference_html(rows: list[dict[str, Any]]) -> list[str]:
     return h
 
 
+def _targets_html(block: dict[str, Any]) -> list[str]:
+    verdict = "met" if block["met"] else "NOT met"
+    h = [f"<h2>Sine-with-dwell targets: {verdict}</h2><p>Targets: "
+         + html.escape(", ".join(f"{k} {v:g}" for k, v in block["targets"].items())) + "</p>"]
+    heads = "".join(f"<th>{html.escape(c)}</th>" for c in HEADERS)
+    h.append(f"<table border=1 cellpadding=3><tr>{heads}</tr>")
+    for row in block["rows"]:
+        h.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row_cells(row)) + "</tr>")
+    h.append("</table>")
+    misses = [m for row in block["rows"] for m in row["misses"]]
+    if misses:
+        h.append("<p>Missed:</p><ul>" + "".join(f"<li>{html.escape(m)}</li>" for m in misses) + "</ul>")
+    return h
+
+
 def failure_table(summary: dict[str, Any]) -> list[tuple[str, str]]:
     """(run id, why) of every failed run, in the campaign's order."""
     return [(e["id"], "; ".join(e["why"])) for e in summary["runs"] if not e["pass"]]
@@ -217,6 +233,8 @@ def write_report(summary: dict[str, Any], out_dir: Path, extras: dict[str, Any])
         h.append(f"<tr><td>{html.escape(name)}</td><td>{s['pass_rate']:.2f}</td>{cells}</tr>")
     h.append("</table>")
     h += _difference_html(difference_rows(summary))
+    if summary.get("swd_targets") is not None:
+        h += _targets_html(summary["swd_targets"])
     h.append("<h2>Failures</h2><table border=1 cellpadding=3><tr><th>run</th><th>why</th></tr>")
     for rid, why in failure_table(summary):
         link = f"<a href='plots/{html.escape(rid)}.png'>{html.escape(rid)}</a>"

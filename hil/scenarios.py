@@ -423,7 +423,7 @@ COMMON_METRICS = (
     "degraded_ticks",
 )
 KNOWN_METRICS: dict[str, tuple[str, ...]] = {
-    "swd": ("r13h_pass", "J1_pct", "J2_pct", "lateral_displacement_m"),
+    "swd": ("r13h_pass", "J1_pct", "J2_pct", "lateral_displacement_m", "yaw_overshoot_dps"),
     "sis": ("sis_fit", "A_deg", "max_ay_g"),
     "steady_state": ("ay_target_g", "ay_hold_g", "ay_error_pct", "swa_hold_deg"),
     "step_steer": ("yaw_rate_steady_dps", "yaw_rate_response_s", "yaw_rate_overshoot_pct", "ay_steady_g"),
@@ -884,6 +884,15 @@ def steering_metrics(ts: Timeseries, window: np.ndarray) -> dict[str, float | No
     }
 
 
+def yaw_overshoot_dps(ts: Timeseries, t0_s: float, direction_sign: float) -> float:
+    """The largest yaw rate towards the first steer's side after the completion of steer T0 (deg/s,
+    0 when there is none): how far the car swings back past straight ahead after the second lobe."""
+    after = ts.t_s >= t0_s
+    if not np.any(after):
+        return 0.0
+    return max(0.0, float(np.degrees(np.max(direction_sign * ts.yaw_rate_radps[after]))))
+
+
 def _run_swd(ctx: _Context) -> Outcome:
     p: SwdParams = ctx.manoeuvre.params
     test = ctx.test
@@ -892,6 +901,7 @@ def _run_swd(ctx: _Context) -> Outcome:
     ts = ctx.drive(Driver(OpenLoopSteer(profile, ctx.dt), profile.duration_s))
     m: dict[str, float | None] = {"r13h_pass": 0.0, "J1_pct": None, "J2_pct": None}
     m["lateral_displacement_m"] = None
+    m["yaw_overshoot_dps"] = None
     try:
         sm = evaluate_swd(
             ts.t_s,
@@ -907,6 +917,7 @@ def _run_swd(ctx: _Context) -> Outcome:
             J1_pct=sm.J1_pct,
             J2_pct=sm.J2_pct,
             lateral_displacement_m=sm.lateral_displacement_m,
+            yaw_overshoot_dps=yaw_overshoot_dps(ts, sm.t0_s, sm.direction_sign),
         )
     except MetricsError:
         pass

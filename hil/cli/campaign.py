@@ -14,8 +14,10 @@ are part of the verdict), on ``--workers N`` local processes or on a Dask cluste
 over a bus, every worker needs a channel of its own: udp without ``--channel`` (a port
 per worker process). One line per finished run on stdout. Finished runs are kept in
 ``DIR/runs/<id>.json`` and skipped when the campaign runs again. Writes
-``DIR/summary.json`` and ``DIR/report.html``. Exit status 0 when every run passed, 1
-when some failed, 2 for a bad option or file.
+``DIR/summary.json`` and ``DIR/report.html``. A matrix file with ``swd_targets`` (e.g.
+``hil/matrices/friction_swd.yaml``) also judges the sine-with-dwell runs against the passive
+car and those targets (:mod:`hil.targets`) and prints the table. Exit status 0 when every
+run passed (and the targets, if given, are met), 1 when some failed, 2 for a bad option or file.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from hil.cli import UsageError, add_bus_options, add_command_parser, bus_spec, s
 from hil.closedloop import LoopUnavailable
 from hil.controllers import CONTROLLERS
 from hil.scenarios import BusOption
+from hil.targets import markdown
 
 
 def _list(text: str) -> list[str]:
@@ -123,7 +126,13 @@ def run(args: argparse.Namespace) -> int:
     say(f"campaign: {len(runs)} runs -> {out}")
     try:
         result = run_campaign(
-            runs, out, workers=args.workers, scheduler=args.scheduler, report=not args.no_report, bus=bus
+            runs,
+            out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            report=not args.no_report,
+            bus=bus,
+            swd_targets=matrix.swd_targets if matrix else None,
         )
     except LoopUnavailable as exc:  # a node process over the bus failed (the finished runs are kept)
         raise UsageError(str(exc)) from None
@@ -135,6 +144,13 @@ def run(args: argparse.Namespace) -> int:
         f"{result.ran} run, {result.skipped} kept; wall {result.wall_s:.1f} s, CPU of the runs "
         f"{result.cpu_s_runs:.1f} s ({result.executor}); {out / 'summary.json'}"
     )
+    targets = result.summary.get("swd_targets")
+    if targets is not None:
+        say("sine-with-dwell targets (" + args.matrix.name + "):\n" + markdown(targets["rows"]))
+        for row in targets["rows"]:
+            for miss in row["misses"]:
+                say(f"MISSED {miss}")
+        say(f"sine-with-dwell targets: {'met' if targets['met'] else 'NOT met'}")
     if args.json:
         write_json(json.dumps(result.summary, indent=2), args.json)
-    return 1 if failed else 0
+    return 1 if failed or (targets is not None and not targets["met"]) else 0
