@@ -79,7 +79,8 @@ plausibility:                   # ecu/plausibility.py; a fault here -> degraded 
   quiet_beta_rate_radps: 0.1    #   and |the estimator's sideslip rate| <= 5.7 deg/s (ay / v is off by it)
   quiet_cycles: 10              #   for 10 ticks (200 ms): then ay / v and the single-track yaw rate hold
   linear_ay_mps2: 1.5           # the steering's linear range (also at mu 0.3)
-  lift_ay_mps2: 6.0             # above, an inner wheel may lift and keep its spin
+  lift_ay_mps2: 6.0             # above, an inner wheel may lift and keep its spin, and a sliding car's
+                                #   saturated tyres slip: no wheel-speed reference on either axle
   max_yaw_accel_radps2: 8.0     # rate limits per tick: 460 deg/s^2 (the yaw moment of every tyre at
   max_ay_jerk_mps3: 300.0       #   full grip over Iz), ay/ax 300 m/s^3, steering 1500 deg/s (a steering
   max_ax_jerk_mps3: 300.0       #   robot's limit), a wheel 3000 rad/s^2 (a locking wheel: brake torque

@@ -18,7 +18,7 @@ rate or the steering angle for ay, the yaw rate AND ay for the steering angle.
 Without dynamics in the others (straight driving, steady cornering) a constant
 value is legitimate and nothing is flagged. The false-alarm margin is K against
 the longest bit-identical run seen while the others moved, over the sine-with-dwell
-series (tests/ecu/test_plausibility.py): 2 ticks for the yaw rate (K = 6), 5 for
+series (tests/ecu/test_plausibility.py): 3 ticks for the yaw rate (K = 9), 3 for
 ay (K = 10). A steering wheel held still while the car reacts is a legitimate
 state (the dwell of a sine with dwell, ESC braking in a steady corner, 4.2 s in
 the tail of an SWD), so its window is long (10 s): the steering check only
@@ -31,7 +31,9 @@ references, each used only where it is valid:
   front ``(v_FR - v_FL) / (track cos delta)`` (exact for free-rolling wheels at any
   sideslip, since both wheels of an axle share the lateral velocity): valid for an
   axle whose wheels are unbraked (actual pressure at most ``brake_free_bar``) while
-  ``|ay| <= lift_ay_mps2`` (beyond, an inner wheel may lift and keep its spin);
+  ``|ay| <= lift_ay_mps2``, front and rear (beyond, an inner wheel may lift and keep its
+  spin, and the saturated tyres of a car sliding out slip under the wheels' drag: the passive
+  SUV in the dwell at 5A, 0.93 g, reads 15 deg/s less yaw on its front wheels than it yaws);
 - the kinematic yaw rate ``(ay cos beta - ax sin beta) / v - d beta / dt`` with a fresh optical
   sideslip measurement (exact at any slip), or ``ay / v`` without one, which is off
   by the sideslip rate: valid only in quasi-steady driving (yaw acceleration,
@@ -666,7 +668,9 @@ class PlausibilityMonitor:
             return p_act_bar[i] <= free and p_act_bar[j] <= free and rolling
 
         out = math.nan
-        if usable(2, 3) and abs(ay) <= c.lift_ay_mps2:
+        if abs(ay) > c.lift_ay_mps2:
+            return out
+        if usable(2, 3):
             out = r - (w[3] - w[2]) * rw / t
         if usable(0, 1):
             front = r - (w[1] - w[0]) * rw / (t * math.cos(swa / self.steering_ratio))

@@ -1,12 +1,11 @@
-"""In-process plant runs with the plausibility monitor watching what the ECU would receive.
+"""In-process plant runs with the ECU node's own plausibility monitor watched.
 
-:class:`Watched` wraps a controller block: at every tick the plant's signals are
-encoded into the DBC frames the plant node sends and decoded again (so the
-monitor sees exactly the bus's quantisation, bit for bit), the ECU's speed
-estimate is formed from the decoded wheel speeds, and the monitor steps on them
-before the controller does. ``freeze_yaw_at_s`` freezes the decoded yaw rate
-from that time on (the ``stuck`` fault: counter and CRC would still be valid),
-and the controller then acts on the frozen value, as the ECU would.
+:class:`Watched` records, at every tick, what the ECU node's monitor stepped on (the
+decoded frames, offset-corrected, the node's speed estimate and its sideslip source:
+the production set unless ecu/node.yaml says otherwise) and what it found: the false-alarm
+margins are the ECU's, not a replica's. ``freeze_yaw_at_s`` holds the yaw-rate sensor's
+output from that time on (the ``stuck`` fault: counter and CRC stay valid), and the
+controller then acts on the frozen value, as the ECU would.
 
 :func:`sensor_fault_run` injects a sensor fault where it arises, in what the plant's
 sensors report (the frames then carry it with valid E2E), and reads the ECU node's
@@ -21,9 +20,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from dbc.codec import Codec
-from ecu.estimator import Estimator
-from ecu.interface import BrakeRequest, Controller, SensorData
 from ecu.node import FAULT_ORDER, plausibility_monitor
 from ecu.nodeconfig import DEFAULT_PATH as ECU_CONFIG
 from ecu.nodeconfig import NodeConfig
@@ -59,75 +55,59 @@ class Tick:
 
 
 class Watched:
-    """A controller block behind the bus's quantisation, with the monitor stepping first."""
+    """The ECU node's own plausibility monitor, watched: every tick it steps on (the decoded
+    frames, offset-corrected, with the node's speed estimate and sideslip source) is recorded
+    with its findings. ``freeze_yaw_at_s`` holds the yaw-rate sensor's output from that time
+    on (the ``stuck`` fault: the frames keep a valid counter and CRC, and carry the same bits)."""
 
-    def __init__(
-        self, inner: Controller, mon: PlausibilityMonitor, *, freeze_yaw_at_s: float | None = None
-    ) -> None:
-        self.inner = inner
-        self.period_s = inner.period_s
-        self.monitor = mon
-        self.freeze_yaw_at_s = freeze_yaw_at_s
-        self.codec = Codec()
-        self.estimator = Estimator(NODE.estimator, NODE.period_s)
+    def __init__(self, loop: InProcessLoop, *, freeze_yaw_at_s: float | None = None) -> None:
         self.ticks: list[Tick] = []
-        self._frozen: float | None = None
+        node = loop.ecu
+        period = node.config.period_s
+        step, sensor_data = node.plausibility.step, node._sensor_data
+        seen: dict[str, object] = {}
 
-    def reset(self) -> None:
-        """The ECU resets its controller at a run's start and again when it leaves degraded mode;
-        the watching side (monitor, record) starts afresh only with a new run (its tick at t = 0)."""
-        self.inner.reset()
+        def watched_step(**kw: object) -> PlausibilityFlags:
+            seen.clear()
+            seen.update(kw)
+            return step(**kw)  # type: ignore[arg-type]
 
-    def _new_run(self) -> None:
-        self.monitor.reset()
-        self.codec.reset_counters()
-        self.estimator.reset()
-        self.ticks = []
-        self._frozen = None
+        def watched_sensor_data(tick: int, snap):  # type: ignore[no-untyped-def]
+            out = sensor_data(tick, snap)
+            flags = out[1]
+            if flags is not None:
+                if tick == 0:
+                    self.ticks = []
+                self.ticks.append(Tick(tick * period, flags, float(seen["v_mps"]),  # type: ignore[arg-type]
+                                       float(seen["yaw_rate_dps"]), float(seen["ay_mps2"]),  # type: ignore[arg-type]
+                                       float(seen["swa_deg"])))  # type: ignore[arg-type]
+            return out
 
-    def _bus(self, name: str, values: dict[str, float]) -> dict[str, float]:
-        return self.codec.decode(self.codec.encode(name, values, saturate=True)).signals
+        node.plausibility.step = watched_step  # type: ignore[method-assign]
+        node._sensor_data = watched_sensor_data  # type: ignore[method-assign]
+        if freeze_yaw_at_s is not None:
+            sensors = loop.plant.sensors
+            measure = sensors.measure
+            held: list[float] = []
 
-    def step(self, s: SensorData) -> BrakeRequest:
-        if s.t_s == 0.0:
-            self._new_run()
-        radius = PLANT.wheels.radius_m
-        st = self._bus("VEH_Steering", {"VEH_SWA": s.swa_rad / DEG, "VEH_SWA_Rate": 0.0})
-        ine = self._bus(
-            "VEH_Inertial",
-            {"VEH_YawRate": s.yaw_rate_radps / DEG, "VEH_Ay": s.ay_mps2, "VEH_Ax": s.ax_mps2},
-        )
-        ws = self._bus(
-            "VEH_WheelSpeeds",
-            {f"VEH_WheelSpeed_{w}": v / radius for w, v in zip(WHEELS, s.wheel_speed_mps, strict=True)},
-        )
-        yaw = ine["VEH_YawRate"]
-        if self.freeze_yaw_at_s is not None and s.t_s >= self.freeze_yaw_at_s - 1e-9:
-            self._frozen = yaw if self._frozen is None else self._frozen
-            yaw = self._frozen
-        wheel = tuple(ws[f"VEH_WheelSpeed_{w}"] for w in WHEELS)
-        v, _ = self.estimator.speed(wheel, yaw * DEG)  # type: ignore[arg-type]
-        flags = self.monitor.step(
-            yaw_rate_dps=yaw,
-            ay_mps2=ine["VEH_Ay"],
-            swa_deg=st["VEH_SWA"],
-            wheel_speed_radps=wheel,  # type: ignore[arg-type]
-            p_act_bar=tuple(round(p, 1) for p in s.p_act_bar),  # type: ignore[arg-type]
-            beta_deg=round((s.beta_rad or 0.0) / DEG, 2),
-            v_mps=v,
-            inertial_fresh=True,
-            steering_fresh=True,
-            wheels_fresh=True,
-            sideslip_fresh=True,
-        )
-        self.ticks.append(Tick(s.t_s, flags, v, yaw, ine["VEH_Ay"], st["VEH_SWA"]))
-        return self.inner.step(replace(s, yaw_rate_radps=yaw * DEG))
+            def frozen(m: Measurement) -> Measurement:
+                out = measure(m)
+                if m.t_s >= freeze_yaw_at_s - 1e-9:
+                    held.append(held[0] if held else out.yaw_rate_radps)
+                    out = replace(out, yaw_rate_radps=held[0])
+                return out
+
+            sensors.measure = frozen  # type: ignore[method-assign]
+
+
+def watched_loop(controller: str, *, freeze_yaw_at_s: float | None = None) -> tuple[InProcessLoop, Watched]:
+    loop = InProcessLoop(PLANT, controllers.make_controller(controller), TEST.closed_loop)
+    return loop, Watched(loop, freeze_yaw_at_s=freeze_yaw_at_s)
 
 
 def swd_run(controller: str, amplitude_A: float, direction: str, *, freeze_yaw_at_s: float | None = None):
     """One sine with dwell at ``amplitude_A`` x A; returns the watched ticks and the record."""
-    watched = Watched(controllers.make_controller(controller), monitor(), freeze_yaw_at_s=freeze_yaw_at_s)
-    loop = InProcessLoop(PLANT, watched, TEST.closed_loop)
+    loop, watched = watched_loop(controller, freeze_yaw_at_s=freeze_yaw_at_s)
     profile = swd_profile(TEST.swd, TEST.criteria, amplitude_A * A_DEG, direction)  # type: ignore[arg-type]
     ts = loop.run(profile, v0_mps=TEST.swd.speed_kph / 3.6)
     return watched.ticks, ts

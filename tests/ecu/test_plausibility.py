@@ -1,7 +1,7 @@
 """Sensor plausibility monitors: a yaw rate frozen behind intact E2E is caught, a normal manoeuvre is not.
 
-The plant runs in-process; the monitor sees the signals through the DBC's quantisation
-(plausibility_kit.Watched), as the ECU receives them. No false alarm matters as much as
+The plant runs in-process; the ECU node's own monitor is watched (plausibility_kit.Watched):
+it sees the decoded frames, as the ECU receives them. No false alarm matters as much as
 detection: an alarm disables ESC in the manoeuvre it exists for, so the sine with dwell is
 checked over the whole series amplitude range, both directions, passive and controlled.
 """
@@ -19,7 +19,6 @@ from dbc.codec import Codec
 from ecu.estimator import OffsetLearner, Offsets
 from ecu.interface import BrakeRequest
 from ecu.node import MODE_ACTIVE, MODE_DEGRADED, EcuNode
-from hil.closedloop import InProcessLoop
 from hil.controllers import ControllerUnavailable, make_controller
 from hil.r13h import SisProfile
 
@@ -53,9 +52,9 @@ def test_no_false_alarm_over_the_swd_series(controller, series, direction):
         m = kit.margins(ticks)
         assert kit.alarms(ticks) == 0, (controller, direction, a, m)
         # margins, not just "no alarm": with the sensor errors on the nearest valid reference stays
-        # within 0.87 of the band (implicit, 3.5A, the tick the car comes out of the manoeuvre; the
-        # alarm needs 3 ticks beyond 1, a 5 deg/s offset is at 1.1), frozen runs a third of K
-        assert m["model_band_ratio"] < 0.9, (a, m)
+        # within 0.48 of the band (explicit 3A left; implicit 0.37, passive 0.36; the alarm needs
+        # 3 ticks beyond 1, a 5 deg/s offset is at 1.1), frozen runs a third of K
+        assert m["model_band_ratio"] < 0.6, (a, m)
         assert m["rate_ratio"] < 0.8 and m["steering_band_ratio"] < 0.8, (a, m)
         assert m["longest_frozen_yaw_rate_dps"] * 3 <= CFG.frozen_yaw_rate_frames, (a, m)
         assert m["longest_frozen_ay_mps2"] * 2 <= CFG.frozen_ay_frames, (a, m)
@@ -65,7 +64,8 @@ def test_no_false_alarm_over_the_swd_series(controller, series, direction):
 @pytest.mark.parametrize("direction", ["left", "right"])
 @pytest.mark.parametrize("controller", ["passive", "implicit"])
 def test_no_false_alarm_up_to_the_end_of_the_regulation_series(controller, direction):
-    # A = 24.5 deg: the series runs on to 11.5A (281.8 deg >= 270 deg); the passive car spins
+    # A = 24.5 deg: the series runs on to 11.5A (281.8 deg >= 270 deg); the passive car spins.
+    # Nearest reference at most 0.61 of the band (implicit 11.5A left; passive 0.57)
     for a in [7.0 + 0.5 * i for i in range(10)]:
         ticks, _ = kit.swd_run(controller, a, direction)
         m = kit.margins(ticks)
@@ -81,13 +81,12 @@ def test_no_false_alarm_over_the_swd_series_explicit(direction):
         ticks, _ = kit.swd_run("explicit", a, direction)
         m = kit.margins(ticks)
         assert kit.alarms(ticks) == 0, (direction, a, m)
-        assert m["model_band_ratio"] < 0.8, (a, m)
+        assert m["model_band_ratio"] < 0.6, (a, m)
         assert m["longest_frozen_yaw_rate_dps"] * 3 <= CFG.frozen_yaw_rate_frames, (a, m)
 
 
 def test_no_false_alarm_driving_straight_and_in_a_slow_steer():
-    watched = kit.Watched(make_controller("implicit"), kit.monitor())
-    loop = InProcessLoop(kit.PLANT, watched, kit.TEST.closed_loop)
+    loop, watched = kit.watched_loop("implicit")
     straight = SisProfile(direction="left", rate_radps=0.0, max_rad=0.0, t_start_s=0.5)
     loop.run(_Span(straight, 4.0), v0_mps=kit.TEST.swd.speed_kph / 3.6)
     assert len(watched.ticks) > 150 and kit.alarms(watched.ticks) == 0
@@ -190,6 +189,28 @@ def test_one_reference_suffices_a_braked_axle_or_a_lifted_wheel_is_no_alarm():
     w[2] += 5.0  # inner rear wheel keeps its spin (lifted): rear reference wrong
     for i in range(20):
         assert not _step(mon, r=20.0 + 0.01 * i, ay=sig["ay"], wheels=tuple(w)).fault
+
+
+def test_no_wheel_reference_beyond_lift_ay_on_either_axle():
+    """A car sliding out at 0.93 g (the passive SUV in the dwell at 5A): the saturated front tyres
+    slip under the wheels' drag and their speed difference reads 15 deg/s less than the car yaws.
+    Beyond lift_ay neither axle is a reference; below it the same wheels are."""
+    sig = _consistent(24.0)
+    assert sig["ay"] > CFG.lift_ay_mps2
+    w = list(sig["wheels"])
+    d = 7.5 * kit.DEG * kit.NODE.estimator.track_m / 2.0 / kit.NODE.estimator.wheel_radius_m
+    w[0], w[1] = w[0] + d, w[1] - d  # front axle: 15 deg/s short of the yaw rate
+    mon = kit.monitor()
+    flags = [_step(mon, r=24.0 + 0.01 * i, ay=sig["ay"], wheels=tuple(w), beta_est=0.0) for i in range(20)]
+    assert not any(f.fault for f in flags)
+    assert all(math.isnan(f.residual_wheels_radps) for f in flags)
+    low = _consistent(12.0)  # the same front-axle error at 0.47 g: an alarm
+    w = list(low["wheels"])
+    w[0], w[1] = w[0] + d, w[1] - d
+    w[2], w[3] = w[0], w[1]
+    mon = kit.monitor()
+    flags = [_step(mon, r=12.0 + 0.01 * i, ay=low["ay"], wheels=tuple(w), beta_est=0.0) for i in range(20)]
+    assert any(f.fault for f in flags)
 
 
 def _yaw_pulse(mon, *, gain: float, beta_deg: float = 0.0, straight_s: float = 0.0) -> list:
@@ -455,14 +476,19 @@ def test_node_stuck_yaw_rate_sets_the_status_bit_ramps_down_and_recovers_after_m
         st = codec.decode(next(f for f in reversed(bus.frames) if f.arbitration_id == 0x201)).signals
         status.append((st["ESC_Fault_Plausibility"], st["ESC_Mode"], node.records[-1].p_req_bar[0]))
 
+    # a steer building up at 22 m/s: ay 1.9 m/s^2 at the start, 5.8 at the recovery (below lift_ay,
+    # where the wheels are a reference: above it a returning sensor has nothing to agree with)
+    def r_of(k: int) -> float:
+        return 5.0 + 0.3 * k
+
     k = 0
-    for k in range(10):  # a steer building up: every value plausible, the ECU braking
-        tick(k, 5.0 + 0.5 * k, 5.0 + 0.5 * k)
+    for k in range(10):  # every value plausible, the ECU braking
+        tick(k, r_of(k), r_of(k))
     assert status[-1] == (0, MODE_ACTIVE, 100.0)
     frozen_at = k + 1
-    r_frozen = 5.0 + 0.5 * frozen_at
+    r_frozen = r_of(frozen_at)
     for k in range(frozen_at, frozen_at + 20):  # yaw rate frozen, the rest of the car moving on
-        tick(k, r_frozen, 5.0 + 0.5 * k)
+        tick(k, r_frozen, r_of(k))
     first = next(i for i, s in enumerate(status) if s[0])
     # the K-th identical frame counts from the first frozen one (its value equals the onset's)
     assert first - frozen_at <= CFG.frozen_yaw_rate_frames - 1
@@ -472,13 +498,12 @@ def test_node_stuck_yaw_rate_sets_the_status_bit_ramps_down_and_recovers_after_m
     assert all(s[0] and s[1] == MODE_DEGRADED for s in status[first:])
     resume = len(status)
     for k in range(resume, resume + sup.recovery_cycles + 2):  # the sensor is back
-        r = 5.0 + 0.5 * k
-        tick(k, r, r)
+        tick(k, r_of(k), r_of(k))
     back = next(i for i in range(resume, len(status)) if status[i][1] != MODE_DEGRADED)
     # the returning sensor's step (from the frozen value to the true one) is faster than the yaw-rate
     # limit: that first tick is limited, so not plausible; the M-th plausible tick is normal
     limit_dps = CFG.max_yaw_accel_radps2 * kit.NODE.period_s / kit.DEG
-    jump_limited = abs(5.0 + 0.5 * resume - r_frozen) > limit_dps
+    jump_limited = abs(r_of(resume) - r_frozen) > limit_dps
     assert back - resume + 1 == sup.recovery_cycles + jump_limited
     assert status[back][0] == 0 and status[back - 1][0] == 1
     assert node.report(None).fault_ticks["ESC_Fault_Plausibility"] == back - first
