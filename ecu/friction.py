@@ -25,7 +25,9 @@ each a statement about the road that the measured signals support:
   the friction on their side of the car. Each side keeps its own value (a split-mu
   road), and the vehicle's estimate takes the mean of the two sides, or the one side
   that has one. Only in straight braking (``|ay|`` and ``|r| v`` at most
-  ``straight_ay_mps2``): in a turn the lateral forces add to the deceleration.
+  ``straight_ay_mps2`` for ``straight_hold_s``): in a turn the lateral forces add to the
+  deceleration, and a steering reversal passes through ``ay = 0`` with the tyres' lateral
+  forces at their peak (front against rear: the yaw moment that turns the car round).
 
 **Fallback when nothing excites the tyres.** The estimate starts at ``nominal_mu``
 (dry: an ESC that assumed a low friction would intervene in ordinary driving on a
@@ -93,6 +95,7 @@ class FrictionEstimator:
         self._since_excited = math.inf
         self._wheel_prev: tuple[float, ...] | None = None
         self._vy = self._r = 0.0  # the linear single-track model's state
+        self._straight_s = 0.0  # how long the car has been driving straight
         self._departed = 0
         self._episode_peak = 0.0  # the highest utilised friction of the saturation under way
         self._peak_age = 0  # ticks since it last rose
@@ -112,7 +115,8 @@ class FrictionEstimator:
             straight = (
                 abs(s.ay_mps2) <= c.straight_ay_mps2 and abs(s.yaw_rate_radps) * s.v_mps <= c.straight_ay_mps2
             )
-            braked = straight and self._braked_wheels(s)
+            self._straight_s = self._straight_s + dt if straight else 0.0
+            braked = self._straight_s >= c.straight_hold_s - 1e-9 and self._braked_wheels(s)
             if braked:
                 excited, source = True, "brake"
                 self._mu = max(self._side_mean(), utilised)  # a slipping wheel measures its friction

@@ -134,6 +134,9 @@ friction:                       # road-friction estimator (ecu/friction.py); mu:
   min_pressure_bar: 3.0           # a braked wheel
   slip_threshold: 0.08            # longitudinal slip at or past the peak of most roads (dry 0.1-0.15, ice 0.05)
   straight_ay_mps2: 1.0           # the slipping-wheel estimate needs straight braking (|ay| below this)
+  straight_hold_s: 0.2            #   held this long: a steering reversal passes through ay = 0 with the
+                                  #   tyres' lateral forces at their peak (front against rear), and the ESC's
+                                  #   braked wheel slipping there read a dry road on a 0.5 one
   cg_height_m: 0.72               # the ECU's calibration (load transfer)
   yaw_inertia_kgm2: 3382.0        # seed Table 1
   brake_gain_front_nm_per_bar: 14.6   # the ECU's brake calibration (ecu/controller.yaml brakes)

@@ -146,6 +146,7 @@ class FrictionConfig:
     min_pressure_bar: float = field(metadata=meta("bar", ge=0.0, le=100.0))  # a braked wheel
     slip_threshold: float = field(metadata=meta("-", gt=0.0, lt=1.0))  # a wheel at or past its peak
     straight_ay_mps2: float = field(metadata=meta("m/s^2", gt=0.0, le=5.0))  # braking: straight below
+    straight_hold_s: float = field(metadata=meta("s", ge=0.0, le=5.0))  # ... for at least this long
     cg_height_m: float = field(metadata=meta("m", gt=0.0, le=2.0))  # for the load transfer
     yaw_inertia_kgm2: float = field(metadata=meta("kg m^2", gt=0.0))  # the linear model's
     brake_gain_front_nm_per_bar: float = field(metadata=meta("Nm/bar", gt=0.0))

@@ -149,6 +149,30 @@ def test_the_estimate_is_held_then_relaxes_to_nominal():
     assert later[-1].source == "relax" and later[-1].mu > 0.9 * CFG.nominal_mu
 
 
+def test_a_steering_reversal_is_not_straight_braking():
+    """A braked wheel slipping as ay passes through 0 in a steering reversal (the ESC braking the
+    outer front wheel on a 0.5 road) measures nothing: the tyres' lateral forces are at their peak
+    there. Held straight for straight_hold_s, the same wheel measures the road."""
+    v, dt = 20.0, 0.02
+    est = FrictionEstimator(CFG, VEHICLE, dt)
+    sat = SensorData(
+        t_s=0.0, swa_rad=math.radians(90.0), yaw_rate_radps=0.25, ay_mps2=4.9, ax_mps2=0.0, v_mps=v,
+        wheel_speed_mps=(v, v, v, v),
+    )  # fmt: skip
+    for _ in range(100):
+        e = est.step(sat)
+    assert e.source == "lateral" and e.mu < 0.6
+    # the reversal: one tick with |ay| and |r| v below straight_ay_mps2, the front right wheel
+    # braked at 70 bar and slipping 20 %, the car decelerating at 2.7 m/s^2
+    slipping = (v, 0.8 * v, v, v)
+    rev = replace(sat, swa_rad=0.0, yaw_rate_radps=0.01, ay_mps2=0.2, ax_mps2=-2.7, wheel_speed_mps=slipping,
+                  p_act_bar=(0.0, 70.0, 0.0, 0.0))  # fmt: skip
+    out = est.step(rev)
+    assert out.source != "brake" and out.mu == pytest.approx(e.mu)
+    held = [est.step(rev) for _ in range(round(CFG.straight_hold_s / dt) + 1)]
+    assert held[-1].source == "brake"  # straight for straight_hold_s: the slipping wheel is read
+
+
 class Member(PassiveController):
     def __init__(self, level: float, made: list[float]) -> None:
         self.level, self.resets = level, 0
