@@ -26,6 +26,7 @@ from matplotlib.colors import ListedColormap
 
 from hil.scenarios import ScenarioResult
 from hil.targets import HEADERS, row_cells
+from hil.targets import finite_or_nan as _num
 
 
 def run_figure(result: ScenarioResult) -> bytes:
@@ -77,10 +78,6 @@ def run_figure(result: ScenarioResult) -> bytes:
 def _row_label(e: dict[str, Any]) -> str:
     amp = "" if e["amplitude"] is None else f" {e['amplitude']:g}{e['amplitude_unit']}"
     return f"{e['scenario']} {e['speed_kph']:g} km/h{amp}"
-
-
-def _num(v: Any) -> float:
-    return float(v) if isinstance(v, int | float) and math.isfinite(float(v)) else math.nan
 
 
 def heat_maps(summary: dict[str, Any], out_dir: Path) -> list[str]:

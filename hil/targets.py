@@ -56,8 +56,9 @@ def _cell(e: dict[str, Any]) -> tuple[Any, ...]:
     return (e["scenario"], e["mu"], e["speed_kph"], e["amplitude"])
 
 
-def _num(v: Any) -> float:
-    return float(v) if isinstance(v, int | float) and math.isfinite(v) else math.nan
+def finite_or_nan(v: Any) -> float:
+    """A summary value as a float: NaN for a missing or non-finite one."""
+    return float(v) if isinstance(v, int | float) and math.isfinite(float(v)) else math.nan
 
 
 def _worst(values: Iterable[float]) -> float:
@@ -91,18 +92,17 @@ def _row(
     disp_margin: list[float] = []
     dj: list[float] = []
     partner = PARTNERS.get(ctrl)
-    for e in runs:
+    esc = ctrl != PASSIVE
+    for e in runs if esc else []:  # the passive rows give the figures only
         rid = e["id"]
-        if ctrl == PASSIVE:
-            continue
-        beta = _num(e.get("max_beta_deg"))
+        beta = finite_or_nan(e.get("max_beta_deg"))
         for key, what, unit, limit, strict in (
             ("J1_pct", "J1", "%", targets.j1_max_pct, True),
             ("J2_pct", "J2", "%", targets.j2_max_pct, True),
             ("max_beta_deg", "sideslip", "deg", targets.beta_limit(mu), False),
             ("yaw_overshoot_dps", "overshoot", "deg/s", targets.overshoot_max_dps, False),
         ):
-            v = _num(e.get(key))
+            v = finite_or_nan(e.get(key))
             if math.isnan(v):
                 misses.append(f"{rid}: {what} not measured")
             elif not (v < limit if strict else v <= limit):
@@ -112,11 +112,12 @@ def _row(
             misses.append(f"{rid}: no passive run in the same conditions")
         else:
             compared += 1
-            p_beta = _num(p.get("max_beta_deg"))
+            p_beta = finite_or_nan(p.get("max_beta_deg"))
             below += int(beta < p_beta)
             if not beta <= p_beta + targets.beta_tolerance_deg:
                 misses.append(f"{rid}: sideslip {beta:.2f} deg above the passive car's {p_beta:.2f}")
-            margin = _num(e.get("lateral_displacement_m")) - _num(p.get("lateral_displacement_m"))
+            disp, p_disp = (finite_or_nan(x.get("lateral_displacement_m")) for x in (e, p))
+            margin = disp - p_disp
             disp_margin.append(margin)
             if not margin >= 0.0:
                 misses.append(f"{rid}: lateral displacement {margin:+.2f} m against the passive car's")
@@ -125,23 +126,22 @@ def _row(
             if q is None:
                 misses.append(f"{rid}: no {partner} run in the same conditions")
             else:
-                d = max(abs(_num(e.get(k)) - _num(q.get(k))) for k in ("J1_pct", "J2_pct"))
+                d = max(abs(finite_or_nan(e.get(k)) - finite_or_nan(q.get(k))) for k in ("J1_pct", "J2_pct"))
                 dj.append(d)
                 if not d <= targets.dj_max_pp:
                     misses.append(f"{rid}: |dJ| {d:.2f} pp against {partner} (limit {targets.dj_max_pp:g})")
-    esc = ctrl != PASSIVE
     return {
         "mu": mu,
         "controller": ctrl,
         "runs": len(runs),
-        "worst_J1_pct": _worst(_num(e.get("J1_pct")) for e in runs),
-        "worst_J2_pct": _worst(_num(e.get("J2_pct")) for e in runs),
-        "max_beta_deg": _worst(_num(e.get("max_beta_deg")) for e in runs),
+        "worst_J1_pct": _worst(finite_or_nan(e.get("J1_pct")) for e in runs),
+        "worst_J2_pct": _worst(finite_or_nan(e.get("J2_pct")) for e in runs),
+        "max_beta_deg": _worst(finite_or_nan(e.get("max_beta_deg")) for e in runs),
         "beta_limit_deg": targets.beta_limit(mu) if esc else None,
         "below_passive": f"{below}/{compared}" if esc else None,
-        "max_overshoot_dps": _worst(_num(e.get("yaw_overshoot_dps")) for e in runs),
+        "max_overshoot_dps": _worst(finite_or_nan(e.get("yaw_overshoot_dps")) for e in runs),
         "min_displacement_margin_m": min(disp_margin) if disp_margin else None,
-        "r13h_fails": sum(1 for e in runs if not _num(e.get("r13h_pass")) >= 1.0),
+        "r13h_fails": sum(1 for e in runs if not finite_or_nan(e.get("r13h_pass")) >= 1.0),
         "partner": partner,
         "max_dJ_pp": max(dj) if dj else None,
         "runs_over_dJ": sum(1 for d in dj if not d <= targets.dj_max_pp) if partner else None,

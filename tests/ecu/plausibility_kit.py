@@ -57,10 +57,9 @@ class Tick:
 class Watched:
     """The ECU node's own plausibility monitor, watched: every tick it steps on (the decoded
     frames, offset-corrected, with the node's speed estimate and sideslip source) is recorded
-    with its findings. ``freeze_yaw_at_s`` holds the yaw-rate sensor's output from that time
-    on (the ``stuck`` fault: the frames keep a valid counter and CRC, and carry the same bits)."""
+    with its findings."""
 
-    def __init__(self, loop: InProcessLoop, *, freeze_yaw_at_s: float | None = None) -> None:
+    def __init__(self, loop: InProcessLoop) -> None:
         self.ticks: list[Tick] = []
         node = loop.ecu
         period = node.config.period_s
@@ -85,24 +84,39 @@ class Watched:
 
         node.plausibility.step = watched_step  # type: ignore[method-assign]
         node._sensor_data = watched_sensor_data  # type: ignore[method-assign]
-        if freeze_yaw_at_s is not None:
-            sensors = loop.plant.sensors
-            measure = sensors.measure
-            held: list[float] = []
 
-            def frozen(m: Measurement) -> Measurement:
-                out = measure(m)
-                if m.t_s >= freeze_yaw_at_s - 1e-9:
-                    held.append(held[0] if held else out.yaw_rate_radps)
-                    out = replace(out, yaw_rate_radps=held[0])
-                return out
 
-            sensors.measure = frozen  # type: ignore[method-assign]
+class YawHold:
+    """The yaw-rate sensor's output held at its value at ``from_s`` from then on (the ``stuck``
+    fault: the frames keep a valid counter and CRC, and carry the same bits)."""
+
+    def __init__(self, from_s: float) -> None:
+        self.from_s = from_s
+        self.value: float | None = None
+
+    def __call__(self, m: Measurement, out: Measurement) -> Measurement:
+        if m.t_s < self.from_s - 1e-9:
+            return out
+        if self.value is None:
+            self.value = out.yaw_rate_radps
+        return replace(out, yaw_rate_radps=self.value)
+
+
+def inject(loop: InProcessLoop, fault: Callable[[Measurement, Measurement], Measurement]) -> None:
+    """Apply ``fault(truth, reported) -> reported`` to what the plant's sensors report."""
+    sensors = loop.plant.sensors
+    measure = sensors.measure
+    sensors.measure = lambda m: fault(m, measure(m))  # type: ignore[method-assign]
 
 
 def watched_loop(controller: str, *, freeze_yaw_at_s: float | None = None) -> tuple[InProcessLoop, Watched]:
+    """The in-process loop with ``controller`` and the ECU's monitor watched; ``freeze_yaw_at_s``
+    holds the yaw-rate sensor from then on, and the controller acts on the frozen value, as the
+    ECU would."""
     loop = InProcessLoop(PLANT, controllers.make_controller(controller), TEST.closed_loop)
-    return loop, Watched(loop, freeze_yaw_at_s=freeze_yaw_at_s)
+    if freeze_yaw_at_s is not None:
+        inject(loop, YawHold(freeze_yaw_at_s))
+    return loop, Watched(loop)
 
 
 def swd_run(controller: str, amplitude_A: float, direction: str, *, freeze_yaw_at_s: float | None = None):
@@ -201,32 +215,19 @@ def sensor_fault_run(
     held at its value at the onset)."""
     loop = InProcessLoop(PLANT, controllers.make_controller(controller), TEST.closed_loop)
     fn = SENSOR_FAULTS[fault] if isinstance(fault, str) else fault
-    sensors = loop.plant.sensors
-    measure = sensors.measure
     rng = np.random.default_rng(7)
-    held: list[float] = []
+    hold = YawHold(onset_s) if stuck_yaw else None
 
-    def faulty(m: Measurement) -> Measurement:
-        out = measure(m)
+    def faulty(m: Measurement, out: Measurement) -> Measurement:
         if m.t_s >= onset_s - 1e-9:
-            if stuck_yaw:
-                held.append(held[0] if held else out.yaw_rate_radps)
-                out = replace(out, yaw_rate_radps=held[0])
+            if hold is not None:
+                out = hold(m, out)
             if fn is not None:
                 out = fn(m.t_s - onset_s, out, rng)
         return out
 
-    sensors.measure = faulty  # type: ignore[method-assign]
-    mon = loop.ecu.plausibility
-    step = mon.step
-    flags: list[PlausibilityFlags] = []
-
-    def watched(**kw: object) -> PlausibilityFlags:
-        f = step(**kw)  # type: ignore[arg-type]
-        flags.append(f)
-        return f
-
-    mon.step = watched  # type: ignore[method-assign]
+    inject(loop, faulty)
+    watched = Watched(loop)
     profile = swd_profile(TEST.swd, TEST.criteria, amplitude_A * A_DEG, direction)  # type: ignore[arg-type]
     loop.run(profile, v0_mps=TEST.swd.speed_kph / 3.6)
     records = loop.ecu.records
@@ -237,7 +238,7 @@ def sensor_fault_run(
     if not hits:
         return FaultRun(onset_s, math.nan, before, [], max(max(r.p_req_bar) for r in records), at_onset)
     first = hits[0]
-    f = flags[records.index(first) - (len(records) - len(flags))]
+    f = next(t.flags for t in watched.ticks if abs(t.t_s - first.t_s) < 1e-9)
     names = ("frozen_yaw_rate", "frozen_ay", "frozen_swa", "yaw_rate_model", "ay_model", "rate", "steering",
              "wheel_dropout", "offset", "heading")
     p_max = max((max(r.p_req_bar) for r in records if onset_s - 1e-9 <= r.t_s < first.t_s), default=0.0)
